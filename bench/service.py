@@ -263,7 +263,13 @@ def measure_api(clinic: Clinic, session_id: int, rate_hz: float, duration_s: flo
         t = time.perf_counter()
         check(clinic.http.get(paths[k % 2]))
         serial[paths[k % 2]].append(1e3 * (time.perf_counter() - t))
+    def server_cpu_s() -> float:
+        """User + system CPU time (s) the service process has used so far (Linux /proc)."""
+        stat = Path(f"/proc/{clinic.svc.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(stat[11]) + int(stat[12])) / os.sysconf("SC_CLK_TCK")
+
     n = int(rate_hz * duration_s)
+    cpu0 = server_cpu_s()
     t0 = time.perf_counter()
     with ThreadPoolExecutor(CLIENT_THREADS) as pool:
         for k in range(n):
@@ -272,6 +278,7 @@ def measure_api(clinic: Clinic, session_id: int, rate_hz: float, duration_s: flo
                 time.sleep(delay)
             pool.submit(one, paths[k % 2])
     achieved = n / (time.perf_counter() - t0)
+    cpu_ms = 1e3 * (server_cpu_s() - cpu0) / n  # load-robust: CPU/request
     return {
         "list_p50": percentile(results[paths[0]], 50),
         "list_p99": percentile(results[paths[0]], 99),
@@ -279,7 +286,7 @@ def measure_api(clinic: Clinic, session_id: int, rate_hz: float, duration_s: flo
         "summary_p99": percentile(results[paths[1]], 99),
         "list_serial_p50": percentile(serial[paths[0]], 50),
         "summary_serial_p50": percentile(serial[paths[1]], 50),
-        "rate": achieved, "errors": errors[0],
+        "rate": achieved, "errors": errors[0], "server_cpu_ms_per_request": cpu_ms,
     }  # fmt: skip
 
 
@@ -340,10 +347,36 @@ def measure_storage(folder: str, minutes: float = 30.0, fingers: int = 4) -> dic
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short windows, fewer steps (< 60 s)")
+    ap.add_argument("--only", choices=["api"], help="only the API latency (api_* keys)")
     args = ap.parse_args()
     ladder = [5, 20] if args.quick else [5, 10, 20, 30, 40]
     window_s = 3.0 if args.quick else 10.0
     api_s = 3.0 if args.quick else 10.0
+    if args.only == "api":
+        with tempfile.TemporaryDirectory(prefix="exohand-bench-") as folder:
+            svc = Service(folder)
+            try:
+                clinic = Clinic(svc, 1)
+                api = measure_api(clinic, clinic.ended_session(), 100.0, api_s)
+            finally:
+                svc.close()
+        print_table([
+            ("load average (1 min)", f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"),
+            ("one request at a time p50", f"list {api['list_serial_p50']:.1f} ms, "
+                                          f"summary {api['summary_serial_p50']:.1f} ms"),
+            ("API rate achieved", f"{api['rate']:.1f} req/s ({api['errors']} errors)"),
+            ("service CPU per request", f"{api['server_cpu_ms_per_request']:.2f} ms"),
+            ("patient list p50/p99", f"{api['list_p50']:.1f} / {api['list_p99']:.1f} ms"),
+            ("session summary p50/p99", f"{api['summary_p50']:.1f} / {api['summary_p99']:.1f} ms"),
+        ])  # fmt: skip
+        emit({"api_p99_ms": round(max(api["list_p99"], api["summary_p99"]), 2),
+              "api_list_p50_ms": round(api["list_p50"], 2),
+              "api_list_p99_ms": round(api["list_p99"], 2),
+              "api_summary_p50_ms": round(api["summary_p50"], 2),
+              "api_summary_p99_ms": round(api["summary_p99"], 2),
+              "api_cpu_ms_per_request": round(api["server_cpu_ms_per_request"], 3),
+              "quick": args.quick})  # fmt: skip
+        return
     with tempfile.TemporaryDirectory(prefix="exohand-bench-") as folder:
         storage = measure_storage(folder)
         svc = Service(folder)
