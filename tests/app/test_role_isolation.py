@@ -106,10 +106,10 @@ POLICY: dict[tuple[str, str], tuple[Any, ...]] = {
     ("GET", "/api/v1/patients/{patient_id}/sessions/{session_id}/events"): ("patient", READ),
     ("GET", "/api/v1/patients/{patient_id}/sessions/{session_id}/telemetry"): ("patient", READ),
     ("POST", "/api/v1/patients/{patient_id}/sessions/{session_id}/cancel"): ("patient", CARE),
-    ("POST", "/api/v1/patients/{patient_id}/sessions/{session_id}/start"): ("patient", CARE),
+    ("POST", "/api/v1/patients/{patient_id}/sessions/{session_id}/start"): ("patient", READ),
     ("POST", "/api/v1/patients/{patient_id}/sessions/{session_id}/pause"): ("patient", READ),
-    ("POST", "/api/v1/patients/{patient_id}/sessions/{session_id}/resume"): ("patient", CARE),
-    ("POST", "/api/v1/patients/{patient_id}/sessions/{session_id}/stop"): ("patient", CARE),
+    ("POST", "/api/v1/patients/{patient_id}/sessions/{session_id}/resume"): ("patient", READ),
+    ("POST", "/api/v1/patients/{patient_id}/sessions/{session_id}/stop"): ("patient", READ),
     ("POST", "/api/v1/patients/{patient_id}/sessions/{session_id}/estop"): ("patient", READ),
     ("GET", "/api/v1/patients/{patient_id}/sessions/{session_id}/live"): ("patient", READ),
     ("GET", "/api/v1/patients/{patient_id}/sessions/{session_id}/summary"): ("patient", READ),
@@ -217,6 +217,9 @@ class Fresh:
         if action in LIVE_STATES:
             sid = live_session(self.w, LIVE_STATES[action])
             self.live.append(sid)
+            with self.w.db() as db:  # of the patient's own prescription: they may control it
+                db.get(TherapySession, sid).prescription_id = self.prescription()
+                db.commit()
             return sid
         return self._add(TherapySession(patient_id=self.w.patient_id, protocol=ramp_protocol()))
 

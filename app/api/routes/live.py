@@ -2,8 +2,10 @@
 WebSocket stream of telemetry and events (``docs/service-design.md``).
 
 Access: therapists (assigned) and administrators control sessions; a patient may watch
-their own session, pause it and e-stop it (a patient at home must be able to stop the
-device). E-stop tells the device first and only then writes the audit entry.
+their own session, start, pause, resume and stop the sessions of their own prescriptions on
+the device the therapist scheduled (home use; they change nothing of the prescription), and
+e-stop it. Every control is audited with the caller's role. E-stop tells the device first
+and only then writes the audit entry.
 """
 
 from __future__ import annotations
@@ -17,13 +19,13 @@ from fastapi import APIRouter, Path, Request, WebSocket, WebSocketDisconnect
 from fastapi.concurrency import run_in_threadpool
 from sqlalchemy import select
 
-from app.api.deps import CurrentCaller, Db, ReadablePatient, TreatablePatient, owned
-from app.api.problems import conflict
+from app.api.deps import CurrentCaller, Db, ReadablePatient, owned
+from app.api.problems import conflict, forbidden
 from app.auth import audit
-from app.auth.access import can_see_patient
+from app.auth.access import can_see_patient, can_treat
 from app.auth.tokens import find_token
 from app.db.enums import AuditAction, SessionState
-from app.db.models import Patient, SessionEvent, TherapySession, User
+from app.db.models import Patient, Prescription, SessionEvent, TherapySession, User
 from app.metrics.outcomes import summarize
 from app.schemas.live import EstopOut, LiveOut, SessionStart, SessionStop, ViewerOut
 from app.schemas.metrics import SessionSummary
@@ -59,62 +61,76 @@ def _audit(db: Db, caller: CurrentCaller, s: TherapySession, action: str, **deta
     db.commit()
 
 
+def _may_control(
+    db: Db, caller: CurrentCaller, s: TherapySession, device_id: int | None
+) -> None:
+    """A patient controls only sessions of their own prescriptions (the dependency has
+    already limited them to their own record), on the device their therapist scheduled:
+    they change nothing of the prescription or the session's set-up (403 otherwise)."""
+    if can_treat(caller.user):
+        return
+    rx = db.get(Prescription, s.prescription_id) if s.prescription_id is not None else None
+    if rx is None or rx.patient_id != s.patient_id:
+        raise forbidden("a patient may control only sessions of their own prescriptions")
+    if device_id is not None and device_id != s.device_id:
+        raise forbidden("a patient starts the session on the device their therapist chose")
+
+
 @router.post("/{session_id}/start", response_model=SessionOut)
 def start_session(
     session_id: SessionId,
     body: SessionStart,
-    patient: TreatablePatient,
+    patient: ReadablePatient,
     caller: CurrentCaller,
     db: Db,
     request: Request,
 ) -> SessionOut:
-    """Configure the device for the patient and start the protocol (scheduled -> running)."""
+    """Configure the device for the patient and start the protocol (scheduled -> running).
+    Staff, or the patient on a session of their own prescription (home use) on its
+    scheduled device."""
     s = owned(db, TherapySession, session_id, patient, "session")
+    _may_control(db, caller, s, body.device_id)
     manager_of(request).start(db, s, caller.id, body.device_id)
-    _audit(db, caller, s, "start", device_id=s.device_id)
+    _audit(db, caller, s, "start", device_id=s.device_id, by=caller.role)
     return _reread(db, s)
 
 
-def _control(
-    request: Request, db: Db, caller: CurrentCaller, s: TherapySession, req: RunnerRequest
-) -> SessionOut:
-    manager_of(request).request(s.id, req)
-    _audit(db, caller, s, req.action, reason=req.reason)
-    return _reread(db, s)
+_CONTROL_DOCS = {
+    "pause": "Hold every finger where it is (running -> paused).",
+    "resume": "Continue the protocol from the held pose (paused -> running).",
+    "stop": "End the session now as completed (fingers IDLE); the summary is computed.",
+}
 
 
-@router.post("/{session_id}/pause", response_model=SessionOut)
-def pause_session(
-    session_id: SessionId, patient: ReadablePatient, caller: CurrentCaller, db: Db,
-    request: Request,
-) -> SessionOut:  # fmt: skip
-    """Hold every finger where it is (running -> paused); the patient may pause too."""
-    s = owned(db, TherapySession, session_id, patient, "session")
-    return _control(request, db, caller, s, RunnerRequest("pause", caller.id))
+def _control_route(action: str) -> None:
+    """``POST /{session_id}/{action}``: staff, or the patient on a session of their own
+    prescription; the optional note is audited with the request."""
+
+    def control(
+        session_id: SessionId,
+        patient: ReadablePatient,
+        caller: CurrentCaller,
+        db: Db,
+        request: Request,
+        body: SessionStop = SessionStop(),  # noqa: B008 (immutable: no note)
+    ) -> SessionOut:
+        s = owned(db, TherapySession, session_id, patient, "session")
+        if action != "pause":  # anyone who sees the session may hold the fingers
+            _may_control(db, caller, s, None)
+        manager_of(request).request(s.id, RunnerRequest(action, caller.id, body.note))
+        _audit(db, caller, s, action, reason=body.note, by=caller.role)
+        return _reread(db, s)
+
+    control.__name__ = f"{action}_session"
+    who = "Anyone who may see the session." if action == "pause" else (
+        "Staff, or the patient (own prescriptions)."
+    )
+    control.__doc__ = f"{_CONTROL_DOCS[action]} {who}"
+    router.post(f"/{{session_id}}/{action}", response_model=SessionOut)(control)
 
 
-@router.post("/{session_id}/resume", response_model=SessionOut)
-def resume_session(
-    session_id: SessionId, patient: TreatablePatient, caller: CurrentCaller, db: Db,
-    request: Request,
-) -> SessionOut:  # fmt: skip
-    """Continue the protocol from the held pose (paused -> running)."""
-    s = owned(db, TherapySession, session_id, patient, "session")
-    return _control(request, db, caller, s, RunnerRequest("resume", caller.id))
-
-
-@router.post("/{session_id}/stop", response_model=SessionOut)
-def stop_session(
-    session_id: SessionId,
-    body: SessionStop,
-    patient: TreatablePatient,
-    caller: CurrentCaller,
-    db: Db,
-    request: Request,
-) -> SessionOut:
-    """End the session now as completed (fingers IDLE); the summary is computed."""
-    s = owned(db, TherapySession, session_id, patient, "session")
-    return _control(request, db, caller, s, RunnerRequest("stop", caller.id, body.note))
+for _action in _CONTROL_DOCS:
+    _control_route(_action)
 
 
 def _who(caller: CurrentCaller) -> str:
