@@ -30,6 +30,7 @@ _DEVICE = Path(__file__).resolve().parent.parent
 _SOURCES = (
     "contract.py",
     "control",
+    "kinematics/scalar.py",
     "emulator/linkage.py",
     "emulator/plant.py",
     "emulator/firmware.py",

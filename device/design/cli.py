@@ -1,4 +1,4 @@
-"""``exohand design {sensitivity,optimize,fit}``: thin CLI over the design modules."""
+"""``exohand design {sensitivity,optimize,fit,search}``: thin CLI over the design modules."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ COMMANDS: dict[str, str] = {
     "sensitivity": "device.design.sensitivity",
     "optimize": "device.design.optimize",
     "fit": "device.design.fit",
+    "search": "device.design.geometry_search",
 }
 
 
