@@ -1,18 +1,27 @@
 """Clinic service benchmark (issue 5): live sessions, API latency, telemetry storage.
 
 * ``max_sessions_p99_under_100ms``: the service runs as its own process (``exohand serve``,
-  SQLite); N sessions run at once, each on its own emulated device (``sim://NAME?rate=1``:
-  the DSP twin in simulated time paced to real time, through the serial driver; the
-  real-time ``emulator://`` board costs a 1 kHz thread each), each streamed to 2 WebSocket
-  viewers in this process. Delivery latency of a telemetry sample: from the driver decoding
-  it (``wall_s`` of the message) to its arrival at a viewer, over every message of every
-  viewer after a 2 s warm-up. The figure is the largest N of the ladder whose p99 stays
-  under 100 ms while at least 95 % of the samples due (20 Hz per viewer) arrive: fewer
-  mean the sessions no longer kept real time (the ladder stops at the first N failing).
+  SQLite); N sessions run at once, each on its own board, each streamed to 2 WebSocket
+  viewers in this process. A board is an ``exohand emulator`` process, one per board as
+  each board is its own hardware: the DSP twin of the 4-finger product on its 1 kHz
+  wall-clock schedule behind a TCP port (``--priority 0``), reached by the service through
+  the serial driver at ``socket://127.0.0.1:PORT`` as a real board behind a serial server
+  would be; nothing of the boards runs in the service process. The prescription drives all
+  four fingers (index, middle, ring, little: a 10 -> 30 mm passive ramp each, inside each
+  finger's limits, configured with its design hand's lengths). Delivery latency of a
+  telemetry sample: from the driver decoding it (``wall_s`` of the message) to its arrival
+  at a viewer, over every message arriving in the window (the same for every viewer, after
+  a 2 s warm-up from the sessions' start). The figure is the largest N of the ladder whose
+  p99 stays under 100 ms while at least 95 % of the samples due (20 Hz per viewer) arrive:
+  fewer mean the sessions no longer kept real time (the ladder stops at the first N
+  failing). The boards of a step start before it and stay up (idle boards tick too). The
+  CPU used in the window by the service process, by the board processes and by the viewers
+  is reported next to the latencies: the boards stand in for hardware that, in a clinic,
+  takes nothing from the service machine, yet here they share its cores.
 * ``api_p99_ms``: open-loop load of 100 requests/s from 16 client threads (half the
   patient list of 50 patients, which audits one read per patient, half one ended session's
   summary), each request authenticated and audited, no session running (measured first,
-  before the emulated devices of the ladder exist); the larger of the two endpoints' p99.
+  before the boards of the ladder exist; one board is up); the larger of the two endpoints' p99.
 * ``session_30min_bytes``: one 30-minute 4-finger session at 20 Hz (36 000 samples)
   written through the session recorder (0.5 s chunks, one transaction each) into a fresh
   SQLite database; the database file's growth (payload, rows, index). Write throughput in
@@ -52,6 +61,16 @@ LATENCY_TARGET_MS = 100.0
 MIN_DELIVERED = 0.95  # of the samples 20 Hz x window x viewers: the boards kept real time
 WARM_UP_S = 2.0
 PASSWORD = "exohand-demo"
+# finger: safe stroke maximum (mm, inside the linkage's travel, docs/device-model.md) and
+# the design hand's proximal / middle phalanx lengths (mm) the session is configured with
+FINGERS = {
+    "index": (45.0, 50.0, 30.0),
+    "middle": (35.0, 59.96, 26.33),
+    "ring": (40.0, 59.86, 25.65),
+    "little": (35.0, 57.46, 18.11),
+}
+RAMP_MM = (10.0, 30.0)
+CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 
 
 def percentile(values: list[float], q: float) -> float:
@@ -110,46 +129,117 @@ def check(r: httpx.Response, status: int = 200) -> dict:
     return r.json() if r.content else {}
 
 
-class Clinic:
-    """The demo clinic prepared for the benchmark: index limits from 0 mm, a measurement,
-    a long passive prescription, one emulated device per concurrent session."""
+def cpu_s(pid: int) -> float:
+    """CPU time (user + system, s) used so far by process ``pid`` (all its threads)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rpartition(")")[2].split()
+    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
 
-    def __init__(self, svc: Service, max_sessions: int) -> None:
+
+def rss_mb(pid: int) -> float:
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    return math.nan
+
+
+class Boards:
+    """``exohand emulator`` processes, one per board, each on a free TCP port."""
+
+    def __init__(self) -> None:
+        self.procs: list[subprocess.Popen[str]] = []
+        self.endpoints: list[str] = []
+        self._pending: list[subprocess.Popen[str]] = []
+
+    def spawn(self, n: int) -> None:
+        """Start processes for up to ``n`` boards in all (no wait: :meth:`ensure` waits)."""
+        for _ in range(n - len(self.endpoints) - len(self._pending)):
+            seed = len(self.endpoints) + len(self._pending)
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "app.entry", "emulator", "--tcp", "127.0.0.1:0",
+                 "--seed", str(seed), "--no-control", "--priority", "0"],
+                stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+            )  # fmt: skip
+            self.procs.append(proc)
+            self._pending.append(proc)
+
+    def ensure(self, n: int) -> None:
+        """At least ``n`` boards served: start what is missing and wait for every process."""
+        self.spawn(n)
+        if not self._pending:
+            return
+        for proc in self._pending:
+            assert proc.stdout is not None
+            line = proc.stdout.readline()
+            if not line:
+                raise RuntimeError(f"emulator process {proc.pid} did not start")
+            ready = json.loads(line)
+            self.endpoints.append(ready["endpoint"])
+        self._pending.clear()
+
+    def cpu_s(self) -> float:
+        return sum(cpu_s(p.pid) for p in self.procs)
+
+    def rss_mb(self) -> float:
+        return sum(rss_mb(p.pid) for p in self.procs)
+
+    def close(self) -> None:
+        for p in self.procs:
+            p.terminate()
+        for p in self.procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+class Clinic:
+    """The demo clinic prepared for the benchmark: limits of the four fingers from 0 mm,
+    their measurements, a long 4-finger passive prescription, one device record per board."""
+
+    def __init__(self, svc: Service, boards: Boards) -> None:
         self.svc = svc
+        self.boards = boards
         self.token = svc.token("therapist")
         h = {"Authorization": f"Bearer {self.token}"}
         self.http = httpx.Client(base_url=svc.base, headers=h, timeout=60.0)
-        admin = httpx.Client(
+        self.admin = httpx.Client(
             base_url=svc.base,
             timeout=60.0,
             headers={"Authorization": f"Bearer {svc.token('admin')}"},
         )
         self.pid = check(self.http.get("/patients"))["items"][0]["id"]  # fmt: skip
-        check(self.http.put(f"/patients/{self.pid}/limits/index", json={
-            "stroke_min_mm": 0.0, "stroke_max_mm": 45.0, "mcp_min_deg": 0.0,
-            "mcp_max_deg": 80.0, "pip_min_deg": 0.0, "pip_max_deg": 90.0,
-            "force_max_n": 15.0}))  # fmt: skip
-        check(self.http.post(f"/patients/{self.pid}/finger-measurements",
-                             json={"finger": "index", "proximal_mm": 50.0, "middle_mm": 30.0}),
-              201)  # fmt: skip
-        protocol = {"kind": "passive", "repetitions": 500, "sets": 1, "fingers": {"index": {
-            "trajectory": "ramp", "from_stroke_mm": 10.0, "to_stroke_mm": 30.0,
-            "speed_mm_s": 10.0, "hold_s": 1.0}}}  # fmt: skip
+        for finger, (stroke_max, proximal, middle) in FINGERS.items():
+            check(self.http.put(f"/patients/{self.pid}/limits/{finger}", json={
+                "stroke_min_mm": 0.0, "stroke_max_mm": stroke_max, "mcp_min_deg": 0.0,
+                "mcp_max_deg": 80.0, "pip_min_deg": 0.0, "pip_max_deg": 90.0,
+                "force_max_n": 15.0}))  # fmt: skip
+            check(self.http.post(f"/patients/{self.pid}/finger-measurements",
+                                 json={"finger": finger, "proximal_mm": proximal,
+                                       "middle_mm": middle}), 201)  # fmt: skip
+        protocol = {"kind": "passive", "repetitions": 500, "sets": 1, "fingers": {f: {
+            "trajectory": "ramp", "from_stroke_mm": RAMP_MM[0], "to_stroke_mm": RAMP_MM[1],
+            "speed_mm_s": 10.0, "hold_s": 1.0} for f in FINGERS}}  # fmt: skip
         self.rx = check(
             self.http.post(
                 f"/patients/{self.pid}/prescriptions", json={"name": "bench", "protocol": protocol}
             ),
             201,
         )["id"]
-        self.devices = [
-            check(admin.post("/devices", json={
-                "serial": f"BENCH-{k}", "fingers_fitted": ["index", "middle", "ring", "little"],
-                "connection_url": f"sim://bench-{k}?rate=1"}), 201)["id"]
-            for k in range(max_sessions)
-        ]  # fmt: skip
-        admin.close()
+        self.devices: list[int] = []
+
+    def ensure_devices(self, n: int) -> None:
+        """``n`` boards served and registered as devices (their socket:// endpoints)."""
+        self.boards.ensure(n)
+        for k in range(len(self.devices), n):
+            self.devices.append(check(self.admin.post("/devices", json={
+                "serial": f"BENCH-{k}", "fingers_fitted": list(FINGERS),
+                "connection_url": self.boards.endpoints[k]}), 201)["id"])  # fmt: skip
 
     def start_sessions(self, n: int) -> list[int]:
+        self.ensure_devices(n)
         ids = [
             check(self.http.post(f"/patients/{self.pid}/sessions",
                                  json={"prescription_id": self.rx, "device_id": d}), 201)["id"]
@@ -190,40 +280,72 @@ class Clinic:
 # --- concurrent sessions ----------------------------------------------------------------------
 
 
-async def watch(url: str, token: str, until: float, out: list[float], drops: list[int]) -> None:
+async def watch(
+    url: str, token: str, until: float, window_s: float, out: list[float], drops: list[int]
+) -> None:
+    """Latencies (ms) of the telemetry arriving in the last ``window_s`` before ``until``."""
     async with websockets.connect(url, max_queue=None) as ws:
         await ws.send(json.dumps({"token": token}))
-        t_start = time.time()
+        t_start = until - window_s  # the window is the same for every viewer
         while time.time() < until:
             try:
                 raw = await asyncio.wait_for(ws.recv(), timeout=max(0.01, until - time.time()))
-            except TimeoutError:
-                break
+            except (TimeoutError, websockets.ConnectionClosed):
+                break  # the window is over, or the session ended (reported by the caller)
             now = time.time()
             msg = json.loads(raw)
-            if msg["type"] == "telemetry" and now - t_start > WARM_UP_S:
+            if msg["type"] == "telemetry" and now >= t_start:
                 out.append(1e3 * (now - msg["wall_s"]))
             elif msg["type"] == "dropped":
                 drops.append(msg["count"])
 
 
-def measure_sessions(clinic: Clinic, n: int, window_s: float) -> dict[str, float]:
+def passed(latencies: list[float], expected: float) -> bool:
+    """p99 under the target with at least 95 % of the samples due delivered."""
+    return percentile(latencies, 99) < LATENCY_TARGET_MS and len(latencies) >= (
+        MIN_DELIVERED * expected
+    )
+
+
+def measure_sessions(clinic: Clinic, n: int, window_s: float, next_n: int) -> dict[str, float]:
+    """One step of the ladder; the boards of the next step start once the window is over."""
     ids = clinic.start_sessions(n)
     latencies: list[float] = []
     drops: list[int] = []
     until = time.time() + window_s + WARM_UP_S
+    cpu: dict[str, float] = {}
 
     async def all_viewers() -> None:
-        await asyncio.gather(*(watch(clinic.ws_url(sid), clinic.token, until, latencies, drops)
-                               for sid in ids for _ in range(2)))  # fmt: skip
+        async def account() -> None:  # CPU of the window (after the warm-up)
+            await asyncio.sleep(WARM_UP_S)
+            t, svc, boards, me = (time.monotonic(), cpu_s(clinic.svc.proc.pid),
+                                  clinic.boards.cpu_s(), time.process_time())  # fmt: skip
+            await asyncio.sleep(max(0.0, until - time.time()))
+            wall = time.monotonic() - t
+            cpu.update(service=(cpu_s(clinic.svc.proc.pid) - svc) / wall,
+                       boards=(clinic.boards.cpu_s() - boards) / wall,
+                       viewers=(time.process_time() - me) / wall,
+                       load=os.getloadavg()[0])  # fmt: skip
+
+        await asyncio.gather(account(), *(
+            watch(clinic.ws_url(sid), clinic.token, until, window_s, latencies, drops)
+            for sid in ids for _ in range(2)))  # fmt: skip
 
     asyncio.run(all_viewers())
-    clinic.end_sessions(ids)
+    ended = {sid: check(clinic.http.get(f"/patients/{clinic.pid}/sessions/{sid}"))
+             for sid in ids}  # fmt: skip
+    early = [f"{sid}: {s['state']} ({s['abort_reason']})" for sid, s in ended.items()
+             if s["state"] != "running"]  # fmt: skip
     expected = 2 * n * 20.0 * window_s
+    if passed(latencies, expected):
+        clinic.boards.spawn(next_n)
+    clinic.end_sessions(ids)
     return {
         "n": n, "messages": len(latencies), "expected": expected,
         "p50_ms": percentile(latencies, 50), "p99_ms": percentile(latencies, 99),
         "max_ms": max(latencies) if latencies else math.nan, "dropped": float(sum(drops)),
+        "service_cpu": cpu["service"], "boards_cpu": cpu["boards"],
+        "viewers_cpu": cpu["viewers"], "load": cpu["load"], "ended_early": early,
     }  # fmt: skip
 
 
@@ -349,17 +471,19 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="short windows, fewer steps (< 60 s)")
     ap.add_argument("--only", choices=["api"], help="only the API latency (api_* keys)")
     args = ap.parse_args()
-    ladder = [5, 20] if args.quick else [5, 10, 20, 30, 40]
+    ladder = [2, 5] if args.quick else [2, 4, 6, 8, 10, 12, 15, 20, 25, 30, 40]
     window_s = 3.0 if args.quick else 10.0
     api_s = 3.0 if args.quick else 10.0
+    boards = Boards()
     if args.only == "api":
         with tempfile.TemporaryDirectory(prefix="exohand-bench-") as folder:
             svc = Service(folder)
             try:
-                clinic = Clinic(svc, 1)
+                clinic = Clinic(svc, boards)
                 api = measure_api(clinic, clinic.ended_session(), 100.0, api_s)
             finally:
                 svc.close()
+                boards.close()
         print_table([
             ("load average (1 min)", f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"),
             ("one request at a time p50", f"list {api['list_serial_p50']:.1f} ms, "
@@ -379,15 +503,16 @@ def main() -> None:
         return
     with tempfile.TemporaryDirectory(prefix="exohand-bench-") as folder:
         storage = measure_storage(folder)
+        boards.spawn(1)  # starts while the service does
         svc = Service(folder)
         try:
-            clinic = Clinic(svc, max(ladder))
+            clinic = Clinic(svc, boards)
             ended = clinic.ended_session()
             api = measure_api(clinic, ended, 100.0, api_s)
             rows = []
             best = 0
-            for n in ladder:
-                r = measure_sessions(clinic, n, window_s)
+            for k, n in enumerate(ladder):
+                r = measure_sessions(clinic, n, window_s, ladder[min(k + 1, len(ladder) - 1)])
                 rows.append(r)
                 if not (
                     r["p99_ms"] < LATENCY_TARGET_MS
@@ -395,15 +520,23 @@ def main() -> None:
                 ):
                     break  # fmt: skip
                 best = n
+            board_rss = boards.rss_mb() / max(1, len(boards.endpoints))
         finally:
             svc.close()
-    print("concurrent sessions, 2 viewers each (sim:// devices paced to real time)")
+            boards.close()
+    print("concurrent 4-finger sessions, 2 viewers each; each board an exohand emulator "
+          "process reached over socket://")  # fmt: skip
     print(f"{'N':>4} {'msgs':>7} {'expected':>9} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} "
-          f"{'dropped':>8}")  # fmt: skip
+          f"{'dropped':>8} {'svc CPU':>8} {'boards CPU':>10} {'viewers':>8} {'load':>5}")
     for r in rows:
         print(f"{r['n']:>4} {r['messages']:>7} {r['expected']:>9.0f} {r['p50_ms']:>8.1f} "
-              f"{r['p99_ms']:>8.1f} {r['max_ms']:>8.1f} {r['dropped']:>8.0f}")  # fmt: skip
+              f"{r['p99_ms']:>8.1f} {r['max_ms']:>8.1f} {r['dropped']:>8.0f} "
+              f"{100 * r['service_cpu']:>7.0f}% {100 * r['boards_cpu']:>9.0f}% "
+              f"{100 * r['viewers_cpu']:>7.0f}% {r['load']:>5.1f}")  # fmt: skip
+        for line in r["ended_early"]:
+            print(f"     session ended during the window: {line}")
     print_table([
+        ("CPU: share of one core in the window", f"boards {board_rss:.0f} MB RSS each"),
         ("load average (1 min) at the end", f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"),
         ("one request at a time p50", f"list {api['list_serial_p50']:.1f} ms, "
                                       f"summary {api['summary_serial_p50']:.1f} ms"),
@@ -426,6 +559,11 @@ def main() -> None:
         "api_list_p50_ms": round(api["list_p50"], 2),
         "api_summary_p50_ms": round(api["summary_p50"], 2),
         "sessions_p99_ms": {str(r["n"]): round(r["p99_ms"], 1) for r in rows},
+        "sessions_p50_ms": {str(r["n"]): round(r["p50_ms"], 1) for r in rows},
+        "sessions_delivered": {str(r["n"]): round(r["messages"] / r["expected"], 3)
+                               for r in rows},  # fmt: skip
+        "sessions_service_cpu": {str(r["n"]): round(r["service_cpu"], 2) for r in rows},
+        "sessions_boards_cpu": {str(r["n"]): round(r["boards_cpu"], 2) for r in rows},
         "quick": args.quick,
     })  # fmt: skip
 
