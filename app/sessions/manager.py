@@ -8,6 +8,13 @@ or virtual object, :class:`~device.contract.FingerConfig`), checks that no finge
 commits ``scheduled -> running`` and starts the :class:`~app.sessions.runner.SessionRunner`.
 Errors are problem documents: 422 for what the request or the records lack, 409 for a state
 or a device that does not allow it now, 503 for a device that cannot be reached.
+
+An EMG-mirrored session's source (the Myo armband's dongle, an LSL stream, a recording) is
+opened here, after the device is configured and before the session is committed running
+(:class:`OpenedSource`): a missing dongle, an absent stream, an unreadable file or a
+source whose channels or rate do not match the patient's EMG calibration refuses the start
+with a 503 problem naming the source and the error type (``errors[0].type`` is
+``emg.<ErrorClass>``); the fingers are set IDLE and the session stays scheduled.
 """
 
 from __future__ import annotations
@@ -53,7 +60,8 @@ from app.sessions.runner import Request, SessionRunner
 from app.sessions.states import TransitionError
 from device.contract import FINGER_IDS, FaultCode, FingerConfig, FingerLimits, Mode
 from device.emg.calibration import Calibration
-from device.emg.errors import CalibrationError
+from device.emg.errors import CalibrationError, EmgError, EmgSourceError
+from device.emg.stream import EmgChunk, EmgSource
 from device.geometry import load_finger
 from device.interface import Device as DeviceApi
 from device.interface import DeviceError
@@ -66,10 +74,74 @@ ENTRY_SPEED_MM_S = 10.0
 ENTRY_STEP_S = 0.05
 ENTRY_TOLERANCE_MM = 0.5
 ENTRY_TIMEOUT_S = 8.0
+RATE_TOLERANCE = 0.02  # a source's nominal rate may differ this much from the calibration's
 
 
 def unavailable(detail: str) -> ProblemError:
     return ProblemError(503, "Service Unavailable", detail, slug="device-unavailable")
+
+
+def emg_unavailable(spec: str, err: EmgError) -> ProblemError:
+    """The EMG source ``spec`` (service setting) cannot serve this session."""
+    kind = type(err).__name__
+    return ProblemError(
+        503, "Service Unavailable", f"the EMG source {spec!r} cannot be used: {kind}: {err}",
+        slug="emg-source-unavailable",
+        errors=[field_error(("service", "emg_source"), str(err), f"emg.{kind}")],
+    )  # fmt: skip
+
+
+class OpenedSource(EmgSource):
+    """An EMG source the manager opens before the session starts (see the module doc);
+    the mirrored session's own ``open`` is then a no-op. Checks the opened source against
+    the calibration: same channel count, nominal rate within :data:`RATE_TOLERANCE`."""
+
+    def __init__(self, inner: EmgSource, calibration: Calibration) -> None:
+        self.inner = inner
+        self.calibration = calibration
+        self.opened = False
+
+    @property
+    def channels(self) -> int:  # type: ignore[override]
+        return self.inner.channels
+
+    @property
+    def nominal_rate_hz(self) -> float:  # type: ignore[override]
+        return self.inner.nominal_rate_hz
+
+    @property
+    def sample_clock(self) -> bool:  # type: ignore[override]
+        return self.inner.sample_clock
+
+    def open(self) -> None:
+        if self.opened:
+            return
+        self.inner.open()
+        self.opened = True
+        cal = self.calibration
+        try:
+            if self.inner.channels != cal.channels:
+                raise EmgSourceError(
+                    f"the source delivers {self.inner.channels} channels, the patient's EMG "
+                    f"calibration was made with {cal.channels}"
+                )
+            rate = self.inner.nominal_rate_hz
+            if not abs(rate - cal.rate_hz) <= RATE_TOLERANCE * cal.rate_hz:
+                raise EmgSourceError(
+                    f"the source samples at {rate:g} Hz, the patient's EMG calibration at "
+                    f"{cal.rate_hz:g} Hz"
+                )
+        except EmgSourceError:
+            self.close()
+            raise
+
+    def read(self, timeout_s: float = 0.0) -> EmgChunk | None:
+        return self.inner.read(timeout_s)
+
+    def close(self) -> None:
+        if self.opened:
+            self.opened = False
+            self.inner.close()
 
 
 @dataclass(frozen=True)
@@ -217,10 +289,12 @@ class SessionManager:
         return plans
 
     def _program(self, db: Session, s: TherapySession, protocol: ProtocolDoc,
-                 plans: list[FingerPlan], device: DeviceApi) -> Program:  # fmt: skip
+                 plans: list[FingerPlan], device: DeviceApi,
+                 ) -> tuple[Program, OpenedSource | None]:  # fmt: skip
+        """The session's program and, for an EMG-mirrored one, its (not yet opened) source."""
         limits = {p.finger: p.limits for p in plans}
         if not isinstance(protocol, EmgMirroredProtocol):
-            return build_program(protocol, limits)
+            return build_program(protocol, limits), None
         row = db.get(EmgCalibration, protocol.emg_calibration_id)
         try:
             cal = Calibration.from_dict(row.data if row is not None else {})
@@ -231,13 +305,13 @@ class SessionManager:
             ) from err  # fmt: skip
         fingers = tuple(p.finger for p in plans)
         try:
-            source = emg_source(
+            source = OpenedSource(emg_source(
                 self.settings.emg_source, fingers, protocol.duration_s, cal.channels,
                 device.now, device.sleep, self.settings.emg_synthetic_seed,
-            )  # fmt: skip
+            ), cal)  # fmt: skip
         except ValueError as err:
             raise conflict(f"the service's EMG source is misconfigured: {err}") from err
-        return EmgProgram(protocol, limits, cal, source, device.now)
+        return EmgProgram(protocol, limits, cal, source, device.now), source
 
     def start(
         self, db: Session, s: TherapySession, actor_user_id: int, device_id: int | None
@@ -262,13 +336,22 @@ class SessionManager:
             raise conflict(str(err)) from err
         except DeviceUnavailableError as err:
             raise unavailable(str(err)) from err
+        source: OpenedSource | None = None
         try:
-            program = self._program(db, s, protocol, plans, conn.device)
+            program, source = self._program(db, s, protocol, plans, conn.device)
             channels = self._configure(conn, program, plans)
+            if source is not None:
+                try:
+                    source.open()
+                except EmgError as err:
+                    raise emg_unavailable(self.settings.emg_source, err) from err
             s.device_id = device.id
             db.commit()
             self._launch(s, conn, program, channels, actor_user_id)
         except BaseException:
+            if source is not None:
+                with contextlib.suppress(EmgError):
+                    source.close()
             self._safe_stop(conn, plans)
             self.hub.release(device.id, holder)
             raise
