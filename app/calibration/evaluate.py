@@ -35,6 +35,7 @@ class CalibrationCriteria:
     max_q_b_spread_rad: float = math.radians(1.5)
     stroke_tolerance_mm: float = 1.0  # mean reading vs commanded stroke
     max_manual_deviation_mm: float = 8.0
+    pin_band_margin_mm: float = 0.25  # as device.design.fit.calibrate_patient
 
 
 @dataclass(frozen=True)
@@ -64,8 +65,13 @@ def evaluate_calibration(
     c2_stop_mm: float,
     manual_proximal_mm: float | None = None,
     criteria: CalibrationCriteria = CalibrationCriteria(),
+    pin_range_mm: tuple[float, float] | None = None,
 ) -> CalibrationResult:
-    """Solve and judge one finger's readings (``stroke_mm`` mm, ``q_B`` rad, same length)."""
+    """Solve and judge one finger's readings (``stroke_mm`` mm, ``q_B`` rad, same length).
+
+    ``pin_range_mm``: the proximal lengths the pin used serves (a pin of the geometry's
+    set); an estimate outside it means the wrong pin (or the carriage not on it), and the
+    reason names the pin ``device.design.fit.stop_for`` gives for the estimate."""
     lx = np.asarray(stroke_mm, dtype=float)
     qb = np.asarray(q_B, dtype=float)
     if lx.shape != qb.shape or lx.ndim != 1 or lx.size == 0:
@@ -116,4 +122,22 @@ def evaluate_calibration(
             f"estimate {estimate:.1f} mm disagrees with the manual measurement "
             f"{manual_proximal_mm:.1f} mm by more than {criteria.max_manual_deviation_mm:g} mm"
         )
+    if pin_range_mm is not None:
+        lo_pin, hi_pin = pin_range_mm
+        margin = criteria.pin_band_margin_mm
+        if not lo_pin - margin <= estimate <= hi_pin + margin:
+            reasons.append(
+                f"estimate {estimate:.1f} mm lies outside the {lo_pin:g}..{hi_pin:g} mm the pin "
+                f"at c2 = {c2_stop_mm:g} mm serves: {_better_pin(geom, estimate)}"
+            )
     return CalibrationResult(estimate, fit_rms, stroke_spread, q_b_spread, tuple(reasons))
+
+
+def _better_pin(geom: FingerGeometry, proximal_mm: float) -> str:
+    """What to do instead: the pin ``stop_for`` names for ``proximal_mm``, or why none."""
+    from device.design.fit import UnservedSizeError, stop_for
+
+    try:
+        return f"repeat with the pin at c2 = {stop_for(geom, proximal_mm).c2:g} mm"
+    except UnservedSizeError as err:
+        return str(err)

@@ -11,10 +11,12 @@ Two steps, because a person guides the patient's finger between them:
    the device layer over the hold window (``hold_s``), releases the finger (IDLE) and hands
    the readings to :func:`app.calibration.evaluate.evaluate_calibration`.
 
-The condition is the finger geometry's: ``calibration_stroke`` and the slider-2 stop
-``c2_stop``; when the geometry lists several pin positions (``calibration_stops``, each for a
-range of proximal lengths) the pin serving the manual measurement is chosen. The request may
-name the stroke and pin actually used (the therapist's choice on the hardware). The finger
+The condition is the finger geometry's: the one locked ``calibration_stroke`` and the pin
+hole that ``device.design.fit.stop_for`` names for the manual measurement
+(:func:`condition_for`). The request may name the stroke and pin actually used (the
+therapist's choice on the hardware). While the finger is held, the run keeps the last
+:data:`WINDOW_S` of stroke and joint-B readings (:meth:`CalibrationRun.live`) so the
+therapist sees them and when they are steady enough to capture. The finger
 is driven with the device envelope's limits (:class:`~device.contract.FingerLimits`): the
 patient's own limits are what this procedure derives.
 
@@ -31,10 +33,13 @@ import itertools
 import math
 import threading
 import time
+from collections import deque
+from collections.abc import Callable
 from concurrent.futures import TimeoutError as FutureTimeout
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
+from app.calibration.evaluate import CalibrationCriteria
 from app.sessions.devices import DeviceHub
 from app.sessions.manager import enter_range
 from app.sessions.programs import toward
@@ -60,11 +65,17 @@ class DesignFitUnavailableError(RuntimeError):
 
 @dataclass(frozen=True)
 class Condition:
-    """The calibration condition: actuator stroke and slider-2 stop, mm."""
+    """The calibration condition: actuator stroke and slider-2 stop, mm; for a pin of the
+    geometry's set, the proximal lengths it serves (``None`` for a therapist's own pin)."""
 
     stroke_mm: float
     c2_stop_mm: float
     pin: str  # where the stop came from (for the therapist)
+    proximal_range_mm: tuple[float, float] | None = None
+
+
+class NoPinError(ValueError):
+    """No calibration pin of the finger component serves the measured proximal length."""
 
 
 def condition_for(
@@ -73,21 +84,30 @@ def condition_for(
     stroke_mm: float | None = None,
     c2_stop_mm: float | None = None,
 ) -> Condition:
-    """The stroke and pin to use (module doc); explicit values win."""
+    """The stroke and pin to use; explicit values (the therapist's, on the hardware) win.
+
+    The stroke is the finger component's one locked calibration stroke; the pin is the hole
+    of slider 2's rail that ``device.design.fit.stop_for`` names for the manual proximal
+    length (docs/device-model.md, "Design" and "Procedure"; the design hand's length when
+    none is given). A geometry without a pin set has one stop, ``c2_stop``. Raises
+    :class:`NoPinError` (stop_for's reason) when no pin serves the length.
+    """
     stroke = geom.calibration_stroke if stroke_mm is None else stroke_mm
     if c2_stop_mm is not None:
         return Condition(stroke, c2_stop_mm, "chosen by the therapist")
-    stops = geom.calibration_stops
-    if stops and manual_proximal_mm is not None:
-        serving = [s for s in stops if s.proximal_min <= manual_proximal_mm <= s.proximal_max]
-        if serving:
-            best = min(
-                serving, key=lambda s: abs(0.5 * (s.proximal_min + s.proximal_max)
-                                           - manual_proximal_mm)
-            )  # fmt: skip
-            return Condition(stroke, best.c2, f"pin for proximal {best.proximal_min:g}.."
-                             f"{best.proximal_max:g} mm")  # fmt: skip
-    return Condition(stroke, geom.c2_stop, "the geometry's calibration stop")
+    if not geom.calibration_stops:
+        return Condition(stroke, geom.c2_stop, "the geometry's calibration stop")
+    from device.design.fit import UnservedSizeError, stop_for
+
+    guess = geom.l_proximal if manual_proximal_mm is None else manual_proximal_mm
+    try:
+        pin = stop_for(geom, guess)
+    except UnservedSizeError as err:
+        raise NoPinError(str(err)) from err
+    return Condition(
+        stroke, pin.c2, f"pin for proximal {pin.proximal_min:g}..{pin.proximal_max:g} mm",
+        (pin.proximal_min, pin.proximal_max),
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -173,9 +193,36 @@ def derived_limits(
     return lim, summary
 
 
+@dataclass(frozen=True)
+class LiveReadings:
+    """The newest readings of a held finger and their spreads over the last window.
+
+    ``stable``: the evaluator's criteria hold over the window (stroke and joint-B spreads,
+    mean stroke near the commanded one, and at least :data:`MIN_WINDOW_SAMPLES` samples).
+    Units: mm, rad, s (device host clock).
+    """
+
+    samples: int
+    t_s: float | None
+    stroke_mm: float | None
+    q_B: float | None
+    stroke_spread_mm: float | None
+    q_B_spread: float | None
+    stroke_error_mm: float | None
+    stable: bool
+    unstable_because: tuple[str, ...]
+
+
+CRITERIA = CalibrationCriteria()  # the evaluator's defaults
+WINDOW_S = 1.0  # stability window, as the hold window read by default
+MIN_WINDOW_SAMPLES = 15  # of the 20 a 20 Hz link sends in a second
+
+
 @dataclass
 class CalibrationRun:
-    """A calibration in progress: the finger held at the condition's stroke."""
+    """A calibration in progress: the finger held at the condition's stroke (``holding``),
+    then ``captured`` (finger IDLE, device released, the result waiting for the therapist's
+    accept) and ``accepted``."""
 
     id: int
     patient_id: int
@@ -190,13 +237,52 @@ class CalibrationRun:
     holder: str
     started_at: float
     stroke_reached_mm: float
+    state: str = "holding"
+    calibration_id: int | None = None
+    derived: FingerLimits | None = None  # limits from the design fit of an accepted estimate
+    window: deque[tuple[float, float, float]] = field(default_factory=lambda: deque(maxlen=200))
+    unsubscribe: Callable[[], None] | None = None
+
+    def on_sample(self, sample: HostSample) -> None:
+        """Keep the channel's reading (device thread: one deque append, no lock needed)."""
+        raw = sample.fingers[self.channel].raw
+        self.window.append((sample.host_time_s, raw.stroke_mm, raw.q_B))
+
+    def live(self, criteria: CalibrationCriteria = CRITERIA) -> LiveReadings:
+        """The newest reading and the stability of the last :data:`WINDOW_S`."""
+        rows = list(self.window)
+        if not rows:
+            return LiveReadings(0, None, None, None, None, None, None, False,
+                                ("no readings yet",))  # fmt: skip
+        t_end = rows[-1][0]
+        last = [r for r in rows if r[0] > t_end - WINDOW_S]
+        strokes = [r[1] for r in last]
+        angles = [r[2] for r in last]
+        s_spread = max(strokes) - min(strokes)
+        q_spread = max(angles) - min(angles)
+        error = abs(sum(strokes) / len(strokes) - self.condition.stroke_mm)
+        why = []
+        if len(last) < MIN_WINDOW_SAMPLES:
+            why.append(f"{len(last)} samples in the last {WINDOW_S:g} s")
+        if s_spread > criteria.max_stroke_spread_mm:
+            why.append(f"stroke varies by {s_spread:.2f} mm")
+        if q_spread > criteria.max_q_b_spread_rad:
+            why.append(f"joint B varies by {math.degrees(q_spread):.2f} deg")
+        if error > criteria.stroke_tolerance_mm:
+            why.append(f"stroke {error:.2f} mm from the commanded one")
+        return LiveReadings(
+            len(last), t_end, rows[-1][1], rows[-1][2], s_spread, q_spread, error, not why,
+            tuple(why),
+        )  # fmt: skip
 
 
 _ids = itertools.count(1)
 
 
 class CalibrationRuns:
-    """Calibrations in progress, each holding its device's lease (at most one per device)."""
+    """Calibrations in progress, each holding its device's lease (at most one per device)
+    while ``holding``; captured ones are kept (without the device) until accepted, cancelled
+    or :data:`RUN_TTL_S` old."""
 
     def __init__(self, hub: DeviceHub) -> None:
         self.hub = hub
@@ -240,6 +326,7 @@ class CalibrationRuns:
             run_id, patient_id, finger, device_row.id, channel, condition, measurement_id,
             manual_proximal_mm, middle_mm, dev, holder, time.monotonic(), reached,
         )  # fmt: skip
+        run.unsubscribe = dev.subscribe(run.on_sample)
         with self._lock:
             self._runs[run_id] = run
         return run
@@ -250,26 +337,48 @@ class CalibrationRuns:
 
     def capture(self, run: CalibrationRun, hold_s: float) -> Readings:
         """Read the hold window, then release the finger (IDLE) and the device."""
+        if run.state != "holding":
+            raise CalibrationRunError(f"calibration run {run.id} is {run.state}, not holding")
         try:
             return read_hold(run.device, run.channel, hold_s)
         finally:
-            self.end(run)
+            self._release(run, "captured")
 
-    def end(self, run: CalibrationRun) -> None:
-        """Finger IDLE, device released, run forgotten (idempotent)."""
+    def captured(
+        self, run: CalibrationRun, calibration_id: int, derived: FingerLimits | None
+    ) -> None:
+        """Keep the stored calibration and, if accepted by the checks, its derived limits
+        until the therapist accepts them."""
+        run.calibration_id, run.derived = calibration_id, derived
+
+    def accepted(self, run: CalibrationRun) -> None:
+        run.state = "accepted"
+
+    def _release(self, run: CalibrationRun, state: str) -> None:
+        """Finger IDLE and device released, once (the run stays known in ``state``)."""
         with self._lock:
-            if self._runs.pop(run.id, None) is None:
+            if run.state != "holding":
                 return
+            run.state = state
+        if run.unsubscribe is not None:
+            run.unsubscribe()
         try:  # a failure still ends the lease; the finger then holds by its gearbox
             with contextlib.suppress(DeviceError, FutureTimeout):
                 run.device.set_mode(run.channel, Mode.IDLE).result(ACK_TIMEOUT_S)
         finally:
             self.hub.release(run.device_id, run.holder)
 
-    def end_on_device(self, device_id: int) -> int | None:
-        """End the calibration running on ``device_id`` (after an e-stop); its id or None."""
+    def end(self, run: CalibrationRun) -> None:
+        """Finger IDLE, device released, run forgotten (idempotent)."""
+        self._release(run, "ended")
         with self._lock:
-            run = next((r for r in self._runs.values() if r.device_id == device_id), None)
+            self._runs.pop(run.id, None)
+
+    def end_on_device(self, device_id: int) -> int | None:
+        """End the calibration holding ``device_id`` (after an e-stop); its id or None."""
+        with self._lock:
+            run = next((r for r in self._runs.values()
+                        if r.device_id == device_id and r.state == "holding"), None)  # fmt: skip
         if run is None:
             return None
         self.end(run)

@@ -25,6 +25,19 @@ class CalibrationRunCreate(In):
     )
 
 
+class LiveReadingsOut(BaseModel):
+    """The held finger's newest readings and their stability over the last second."""
+
+    samples: int = Field(description="samples in the stability window")
+    stroke_mm: float | None
+    q_B_deg: float | None
+    stroke_spread_mm: float | None = Field(description="peak to peak over the window")
+    q_B_spread_deg: float | None = Field(description="peak to peak over the window")
+    stroke_error_mm: float | None = Field(description="window mean vs commanded stroke")
+    stable: bool = Field(description="the evaluator's stability criteria hold: capture now")
+    unstable_because: list[str]
+
+
 class CalibrationRunOut(BaseModel):
     """A calibration waiting for the finger to be guided onto the slider-2 stop."""
 
@@ -35,8 +48,14 @@ class CalibrationRunOut(BaseModel):
     calibration_stroke_mm: float
     c2_stop_mm: float
     pin: str = Field(description="where the stop position came from")
+    pin_proximal_range_mm: tuple[float, float] | None = Field(
+        None, description="proximal lengths the pin serves (a pin of the geometry's set)"
+    )
     stroke_reached_mm: float
     instructions: str
+    state: str = Field("holding", description="holding | captured | accepted")
+    calibration_id: int | None = Field(None, description="the stored calibration, once captured")
+    readings: LiveReadingsOut | None = Field(None, description="while holding")
 
 
 class CalibrationCapture(In):

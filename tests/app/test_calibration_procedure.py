@@ -5,35 +5,69 @@ from __future__ import annotations
 import sys
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
-from app.calibration.procedure import DesignFitUnavailableError, condition_for, derived_limits
+from app.calibration.evaluate import evaluate_calibration
+from app.calibration.procedure import (
+    DesignFitUnavailableError,
+    NoPinError,
+    condition_for,
+    derived_limits,
+)
+from device.design.fit import stop_for
 from device.geometry import load_finger
-from device.geometry.model import CalibrationStop
+from tests.app.factories import calibration_readings
 
 
 def test_the_condition_is_the_geometrys_unless_the_therapist_names_one():
     geom = replace(load_finger("index"), calibration_stops=())
     c = condition_for(geom, 55.0)
     assert (c.stroke_mm, c.c2_stop_mm) == (geom.calibration_stroke, geom.c2_stop)
+    assert c.proximal_range_mm is None
     c = condition_for(geom, 55.0, stroke_mm=30.0, c2_stop_mm=20.0)
     assert (c.stroke_mm, c.c2_stop_mm, c.pin) == (30.0, 20.0, "chosen by the therapist")
 
 
-def test_with_several_pins_the_one_serving_the_measured_length_is_chosen():
+@pytest.mark.parametrize("finger", ["index", "middle", "ring", "little"])
+def test_the_pin_is_the_one_the_design_fit_names_for_the_measured_length(finger):
+    """Every served length (0.1 mm steps): the locked stroke and stop_for's pin, its band."""
+    geom = load_finger(finger)
+    lo = min(p.proximal_min for p in geom.calibration_stops)
+    hi = max(p.proximal_max for p in geom.calibration_stops)
+    for k in range(round((hi - lo) * 10) + 1):
+        proximal = round(lo + 0.1 * k, 1)
+        c = condition_for(geom, proximal)
+        pin = stop_for(geom, proximal)
+        assert c.stroke_mm == geom.calibration_stroke
+        assert (c.c2_stop_mm, c.proximal_range_mm) == (pin.c2, (pin.proximal_min,
+                                                                  pin.proximal_max))  # fmt: skip
+
+
+def test_where_the_nearest_band_centre_and_stop_for_differ_stop_for_wins():
+    index = load_finger("index")  # 52 mm: in 47.1..53 and 51..55.7, 1 mm from an end of both
+    assert condition_for(index, 52.0).c2_stop_mm == stop_for(index, 52.0).c2 == 20.25
+
+
+def test_a_length_no_pin_serves_is_refused_with_the_pins_ranges():
     index = load_finger("index")
-    pin = index.calibration_stops[0]  # other fields (e.g. the stroke) as the geometry's
+    with pytest.raises(NoPinError, match=r"no calibration pin of the index finger serves.*70"):
+        condition_for(index, 70.0)
+    assert condition_for(index, 70.0, c2_stop_mm=12.0).c2_stop_mm == 12.0  # the therapist's
 
-    def stop(c2: float, lo: float, hi: float) -> CalibrationStop:
-        return replace(pin, c2=c2, proximal_min=lo, proximal_max=hi)
 
-    stops = (stop(33.0, 50.0, 55.0), stop(30.5, 52.5, 57.5), stop(27.0, 56.0, 61.0))
-    geom = replace(index, calibration_stops=stops)
-    assert condition_for(geom, 51.0).c2_stop_mm == 33.0
-    assert condition_for(geom, 55.0).c2_stop_mm == 30.5  # nearest centre of 50..55, 52.5..57.5
-    assert condition_for(geom, 60.0).c2_stop_mm == 27.0
-    far = condition_for(geom, 70.0)  # no pin serves it: the geometry's default stop
-    assert (far.c2_stop_mm, far.pin) == (geom.c2_stop, "the geometry's calibration stop")
+def test_an_estimate_outside_the_pins_band_is_rejected_naming_the_right_pin():
+    index = load_finger("index")
+    cal = calibration_readings(50.0)  # readings of a 50 mm finger at its own stop
+    stroke, q_b = cal["samples"]["stroke_mm"], np.radians(cal["samples"]["q_B_deg"])
+    args = (index, stroke, q_b, cal["calibration_stroke_mm"], cal["c2_stop_mm"], 50.0)
+    assert evaluate_calibration(*args, pin_range_mm=(47.1, 53.0)).accepted
+    wrong = evaluate_calibration(*args, pin_range_mm=(43.8, 49.1))
+    assert not wrong.accepted
+    assert "outside the 43.8..49.1 mm" in wrong.rejection_reason
+    assert f"pin at c2 = {stop_for(index, wrong.estimated_proximal_mm).c2:g} mm" in (
+        wrong.rejection_reason
+    )
 
 
 def test_limits_come_from_the_design_fit_with_the_force_limit_kept():

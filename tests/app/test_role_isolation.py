@@ -32,6 +32,7 @@ from app.db.models import (
     User,
 )
 from app.main import create_app
+from device.contract import FingerLimits
 from tests.app.conftest import PASSWORD, ROLES, World
 from tests.app.factories import DEVICE_BODY, LIMITS_BODY, calibration_readings, ramp_protocol
 from tests.app.live_helpers import (
@@ -119,6 +120,11 @@ POLICY: dict[tuple[str, str], tuple[Any, ...]] = {
         "patient",
         CARE,
     ),
+    ("GET", "/api/v1/patients/{patient_id}/calibration-runs/{run_id}"): ("patient", CARE),
+    ("POST", "/api/v1/patients/{patient_id}/calibration-runs/{run_id}/accept"): (
+        "patient",
+        CARE,
+    ),
     ("DELETE", "/api/v1/patients/{patient_id}/calibration-runs/{run_id}"): ("patient", CARE),
     ("GET", "/api/v1/audit-events"): ("role", ADMIN),
     ("GET", "/api/v1/linkage/{finger}"): ("role", ALL),
@@ -190,9 +196,17 @@ class Fresh:
             end_calibration_run(self.w, run_id)
         self.w.app.state.calibration_runs.close()  # and any a request began
 
-    def run(self) -> int:
+    def run(self, path: str = "") -> int:
+        """A run holding its finger; for ``/accept`` one captured with derived limits
+        (the capture's evaluation is not what the access matrix tests)."""
         run_id = calibration_run(self.w)
         self.runs.append(run_id)
+        if path.endswith("/accept"):
+            runs = self.w.app.state.calibration_runs
+            run = runs.get(run_id)
+            runs._release(run, "captured")
+            limits = FingerLimits(5.0, 45.0, 0.0, 1.2, 0.0, 1.4, 15.0)  # as matrix_world's
+            runs.captured(run, self.params("/{calibration_id}")["calibration_id"], limits)
         return run_id
 
     def _add(self, row: Any) -> int:
@@ -264,7 +278,7 @@ class Fresh:
             ),
             "prescription_id": self.prescription,
             "session_id": lambda: self.session(path),
-            "run_id": self.run,
+            "run_id": lambda: self.run(path),
         }
         names = [seg[1:-1] for seg in path.split("/") if seg.startswith("{")]
         return {name: makers[name]() for name in names}

@@ -11,27 +11,18 @@ from __future__ import annotations
 
 import hashlib
 import io
-import math
 import time
-from dataclasses import replace
 
 import pytest
 from playwright.sync_api import Page, expect
 from pypdf import PdfReader
 
+from device.design.fit import stop_for
 from device.geometry import load_finger
-from device.kinematics import inverse_kinematics
 from tests.e2e.conftest import Service, login, shot, wait_js
 
 PATIENT = "E2E-001"
 PROXIMAL_MM, MIDDLE_MM = 50.0, 30.0
-
-
-def calibration_condition() -> tuple[float, float]:
-    """Stroke and slider-2 stop (mm) of the index finger held at MCP 30 deg, PIP 40 deg."""
-    geom = replace(load_finger("index"), l_proximal=PROXIMAL_MM, l_middle=MIDDLE_MM)
-    st = inverse_kinematics(geom, math.radians(30.0), math.radians(40.0))
-    return float(st.l_x), float(st.c2)
 
 
 def plot_fingerprint(page: Page) -> str:
@@ -110,23 +101,43 @@ def test_therapist_console_end_to_end(therapist, service: Service):
     expect(page.locator("table.limits tr[data-finger=index]")).to_contain_text("5.0 – 45.0")
     shot(page, "05-limits")
 
-    # calibration wizard: target, live readings, stable, capture, estimate vs manual, accept
+    # calibration wizard on the device's calibration run: first with a pin the therapist
+    # names wrongly (5 mm): the estimate is refused with the reason; then with the finger
+    # component's own locked stroke and the pin stop_for names for 50 mm: live readings,
+    # stable, capture, estimate against the manual length, accept the derived limits
     page.get_by_role("link", name="Open the calibration wizard").click()
-    stroke, c2 = calibration_condition()
     page.fill("#cal-proximal", str(PROXIMAL_MM))
     page.fill("#cal-middle", str(MIDDLE_MM))
-    page.fill("#cal-stroke", f"{stroke:.3f}")
-    page.fill("#cal-stop", f"{c2:.3f}")
+    page.fill("#cal-stop", "5")
     shot(page, "06-calibration-lengths")
     page.get_by_role("button", name="Next: hold the pose").click()
+    expect(page.locator("[data-role=pin]")).to_contain_text("chosen by the therapist",
+                                                            timeout=30_000)  # fmt: skip
     expect(page.locator(".stability.stable")).to_be_visible(timeout=30_000)
-    expect(page.locator("[data-readout=Stroke] .v")).to_contain_text("mm")
-    assert page.locator("svg.mechanism [data-point]").count() == 14
+    page.get_by_role("button", name="Capture readings").click()
+    result = page.get_by_role("region", name="Calibration result")
+    expect(result).to_be_visible(timeout=15_000)
+    shot(page, "08a-calibration-rejected")
+    assert result.get_attribute("data-status") == "rejected", result.inner_text()
+    expect(page.locator("[data-role=reason]")).not_to_be_empty()
+    expect(page.get_by_role("button", name="Accept")).to_be_hidden()
+    page.get_by_role("button", name="Change lengths or pin").click()
+    page.fill("#cal-stop", "")
+    page.get_by_role("button", name="Next: hold the pose").click()
+    geom = load_finger("index")
+    pin = stop_for(geom, PROXIMAL_MM)
+    expect(page.locator("[data-role=pin]")).to_contain_text(
+        f"{geom.calibration_stroke:.2f} mm stroke", timeout=30_000
+    )
+    expect(page.locator("[data-role=pin]")).to_contain_text(f"hole at {pin.c2:.2f} mm")
+    expect(page.locator(".stability.stable")).to_be_visible(timeout=30_000)
+    shown = float(page.locator("[data-readout=Stroke] .v").inner_text().split()[0])
+    assert abs(shown - geom.calibration_stroke) < 1.0, (shown, geom.calibration_stroke)
+    expect(page.locator("svg.mechanism [data-point]")).to_have_count(14)
     assert page.locator("svg.mechanism .target").count() == 1
     shot(page, "07-calibration-hold")
     page.get_by_role("button", name="Capture readings").click()
-    result = page.get_by_role("region", name="Calibration result")
-    expect(result).to_be_visible()
+    expect(result).to_be_visible(timeout=15_000)
     shot(page, "08-calibration-result")
     assert result.get_attribute("data-status") == "accepted", result.inner_text()
     expect(page.locator("[data-result='Manual proximal length']")).to_have_text("50.0 mm")

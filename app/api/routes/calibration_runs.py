@@ -1,4 +1,11 @@
-"""Finger-size calibration performed by the device (:mod:`app.calibration.procedure`)."""
+"""Finger-size calibration performed by the device (:mod:`app.calibration.procedure`).
+
+``POST`` begins a run (the finger to the locked stroke, the pin named by
+``device.design.fit.stop_for``), ``GET /{run_id}`` shows the live readings and their
+stability while the therapist guides the finger onto the pin, ``/capture`` reads the hold
+window, judges and stores the calibration, ``/accept`` puts the design fit's limits in force
+(or ``capture`` does at once with ``apply_limits``), ``DELETE`` gives up. Staff only.
+"""
 
 from __future__ import annotations
 
@@ -17,6 +24,7 @@ from app.calibration.procedure import (
     CalibrationRunError,
     CalibrationRuns,
     DesignFitUnavailableError,
+    NoPinError,
     condition_for,
     derived_limits,
 )
@@ -27,6 +35,7 @@ from app.schemas.calibration_runs import (
     CalibrationResultOut,
     CalibrationRunCreate,
     CalibrationRunOut,
+    LiveReadingsOut,
 )
 from app.schemas.patients import CalibrationOut, LimitsOut
 from app.sessions.devices import DeviceBusyError, DeviceUnavailableError, DeviceUrlError
@@ -46,13 +55,30 @@ def runs_of(request: Request) -> CalibrationRuns:
     return request.app.state.calibration_runs  # type: ignore[no-any-return]
 
 
+def _deg(rad: float | None) -> float | None:
+    return None if rad is None else math.degrees(rad)
+
+
+def _readings(run: CalibrationRun) -> LiveReadingsOut:
+    r = run.live()
+    return LiveReadingsOut(
+        samples=r.samples, stroke_mm=r.stroke_mm, q_B_deg=_deg(r.q_B),
+        stroke_spread_mm=r.stroke_spread_mm, q_B_spread_deg=_deg(r.q_B_spread),
+        stroke_error_mm=r.stroke_error_mm, stable=r.stable,
+        unstable_because=list(r.unstable_because),
+    )  # fmt: skip
+
+
 def _out(run: CalibrationRun) -> CalibrationRunOut:
     return CalibrationRunOut(
         run_id=run.id, patient_id=run.patient_id, finger=Finger(run.finger),
         device_id=run.device_id,
         calibration_stroke_mm=run.condition.stroke_mm, c2_stop_mm=run.condition.c2_stop_mm,
-        pin=run.condition.pin, stroke_reached_mm=run.stroke_reached_mm,
-        instructions=INSTRUCTIONS.format(c2=run.condition.c2_stop_mm),
+        pin=run.condition.pin, pin_proximal_range_mm=run.condition.proximal_range_mm,
+        stroke_reached_mm=run.stroke_reached_mm,
+        instructions=INSTRUCTIONS.format(c2=run.condition.c2_stop_mm), state=run.state,
+        calibration_id=run.calibration_id,
+        readings=_readings(run) if run.state == "holding" else None,
     )  # fmt: skip
 
 
@@ -94,7 +120,11 @@ def begin_run(
                                   "device.finger"))  # fmt: skip
     if errors or geom is None or meas is None or device is None:
         raise invalid(errors)
-    cond = condition_for(geom, meas.proximal_mm, body.calibration_stroke_mm, body.c2_stop_mm)
+    try:
+        cond = condition_for(geom, meas.proximal_mm, body.calibration_stroke_mm, body.c2_stop_mm)
+    except NoPinError as err:  # name the pin used on the hardware, or re-measure
+        loc = ("body", "c2_stop_mm")
+        raise invalid([field_error(loc, str(err), "calibration.no_pin")]) from err
     try:
         run = runs_of(request).begin(
             patient.id, body.finger.value, device, cond, meas.middle_mm, meas.proximal_mm, meas.id
@@ -112,6 +142,19 @@ def begin_run(
         detail={"finger": body.finger, "device_id": device.id,
                 "stroke_mm": cond.stroke_mm, "c2_stop_mm": cond.c2_stop_mm},
     )  # fmt: skip
+    db.commit()
+    return _out(run)
+
+
+@router.get("/{run_id}", response_model=CalibrationRunOut)
+def read_run(
+    run_id: RunId, patient: TreatablePatient, caller: CurrentCaller, db: Db, request: Request
+) -> CalibrationRunOut:
+    """The run now: its state and, while the finger is held, the newest stroke and joint-B
+    readings with their stability over the last second (the wizard polls it; every read is
+    audited, as the live view's)."""
+    run = _run(request, run_id, patient.id)
+    audit.record(db, caller, AuditAction.READ, "calibration_run", run.id, patient.id)
     db.commit()
     return _out(run)
 
@@ -136,7 +179,7 @@ def capture(
     cond = run.condition
     result = evaluate_calibration(
         geom, readings.stroke_mm, readings.q_B, cond.stroke_mm, cond.c2_stop_mm,
-        run.manual_proximal_mm,
+        run.manual_proximal_mm, pin_range_mm=cond.proximal_range_mm,
     )  # fmt: skip
     meas = db.get(FingerMeasurement, run.measurement_id) if run.measurement_id else None
     cal = FingerCalibration(
@@ -184,12 +227,41 @@ def capture(
                     + "; ".join(cal.design_fit["reasons"])
                     + ")"
                 )
-            elif body.apply_limits:
-                limits_out = _apply_limits(db, caller, patient.id, run.finger, row, lim, cal.id)
+            else:
+                run.derived = lim
+                if body.apply_limits:
+                    limits_out = _apply_limits(db, caller, patient.id, run.finger, row, lim,
+                                               cal.id)  # fmt: skip
+                    runs_of(request).accepted(run)
     db.commit()
+    runs_of(request).captured(run, cal.id, run.derived)
     return CalibrationResultOut(
         calibration=CalibrationOut.of(cal), design_fit=cal.design_fit, limits=limits_out
     )
+
+
+@router.post("/{run_id}/accept", response_model=LimitsOut)
+def accept(
+    run_id: RunId, patient: TreatablePatient, caller: CurrentCaller, db: Db, request: Request
+) -> LimitsOut:
+    """The therapist accepts a captured calibration that passed the checks: the finger's
+    safe limits become the ones the design fit derived from its estimate."""
+    run = _run(request, run_id, patient.id)
+    if run.state != "captured" or run.calibration_id is None:
+        raise conflict(f"calibration run {run.id} is {run.state}: capture it first")
+    if run.derived is None:
+        raise conflict(f"calibration {run.calibration_id} was rejected or has no derived "
+                       "limits (see its design fit); retry the calibration")  # fmt: skip
+    row = db.scalars(
+        select(PatientFingerLimits).where(
+            PatientFingerLimits.patient_id == patient.id,
+            PatientFingerLimits.finger == run.finger,
+        )
+    ).first()
+    out = _apply_limits(db, caller, patient.id, run.finger, row, run.derived, run.calibration_id)
+    db.commit()
+    runs_of(request).accepted(run)
+    return out
 
 
 def usable(lim: FingerLimits) -> bool:
