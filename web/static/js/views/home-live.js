@@ -1,6 +1,6 @@
 // The patient's live screen: one big target (each finger's opening with the line to reach),
-// the repetition count with encouragement, pause and the emergency stop; a plain summary at
-// the end.
+// the repetition count with encouragement, pause / continue / finish now (the patient
+// controls their own exercise) and the emergency stop; a plain summary at the end.
 import { api, apiAll } from "../api.js";
 import { go } from "../app.js";
 import { clear, h } from "../dom.js";
@@ -23,22 +23,32 @@ export async function render(main, [sessionId]) {
   const phase = h("p", { class: "summary-big", "aria-live": "polite" }, "Get ready");
   const count = h("p", { class: "cheer", "aria-live": "polite" });
   const done = h("section", {});
-  const pause = h(
-    "button",
-    {
-      type: "button",
-      class: "secondary big",
-      onclick: async () => {
-        try {
-          await api(`/patients/${mine.id}/sessions/${session.id}/pause`, { method: "POST" });
-          phase.textContent = "Paused. Your therapist can continue the exercise.";
-        } catch (err) {
-          phase.textContent = `Could not pause: ${err.message}`;
-        }
+  const control = (action, label, doneText) =>
+    h(
+      "button",
+      {
+        type: "button",
+        class: action === "stop" ? "secondary big" : "primary big",
+        "data-action": action,
+        onclick: async (ev) => {
+          const button = ev.currentTarget;
+          button.disabled = true;
+          try {
+            await api(`/patients/${mine.id}/sessions/${session.id}/${action}`, { method: "POST", body: {} });
+            phase.textContent = doneText;
+          } catch (err) {
+            phase.textContent = `Could not ${label.toLowerCase()}: ${err.message}`;
+          } finally {
+            button.disabled = false;
+          }
+        },
       },
-    },
-    "Pause",
-  );
+      label,
+    );
+  const pause = control("pause", "Pause", "Paused. Press Continue when you are ready.");
+  const resume = control("resume", "Continue", "Moving: stay relaxed");
+  const stop = control("stop", "Finish now", "Finishing…");
+  resume.hidden = true;
   main.append(
     live.estopButton,
     h("h1", {}, "Follow the green line"),
@@ -47,7 +57,7 @@ export async function render(main, [sessionId]) {
     count,
   );
   const view = h("div", {});
-  main.append(view, h("div", { class: "controls" }, pause, live.estopStatus), done);
+  main.append(view, h("div", { class: "controls" }, pause, resume, stop, live.estopStatus), done);
   const hand = new HandView(view, model, { big: true });
   const prescribed = session.protocol.repetitions ? session.protocol.repetitions * (session.protocol.sets || 1) : null;
   let lastReps = -1;
@@ -66,6 +76,8 @@ export async function render(main, [sessionId]) {
   };
   model.on("state", async (state) => {
     pause.hidden = state !== "running";
+    resume.hidden = state !== "paused";
+    stop.hidden = state !== "running" && state !== "paused";
     if (isTerminal(state)) {
       const summary = await api(`/patients/${mine.id}/sessions/${session.id}/summary`);
       clear(done).append(h("h2", {}, "Your session"), plainSummary(summary), h("button", { type: "button", class: "primary big", onclick: () => go("/home") }, "Back to today"));

@@ -41,25 +41,18 @@ export async function render(main) {
   for (const s of today) {
     const live = s.state !== "scheduled";
     const open = () => go(`/home/sessions/${s.id}`);
-    const start = async (ev) => {
-      ev.currentTarget.disabled = true;
-      try {
-        await api(`/patients/${mine.id}/sessions/${s.id}/start`, { method: "POST", body: {} });
-        open();
-      } catch (err) {
-        ev.target.disabled = false;
-        message.textContent =
-          err.status === 403
-            ? "Your therapist starts this exercise from the clinic. Once it runs, press Join."
-            : `The exercise could not start: ${err.message}`;
-      }
-    };
+    const start = (ev) => startExercise(mine.id, s, ev.currentTarget, message, open);
+    const action = live
+      ? h("button", { type: "button", class: "primary big", onclick: open }, "Join")
+      : s.device_id
+        ? h("button", { type: "button", class: "primary big", onclick: start }, "Start")
+        : h("p", { class: "muted" }, "Your therapist has not chosen the device for this exercise yet.");
     main.append(
       h(
         "article",
         { class: "card exercise", "data-session": s.id },
         h("div", {}, h("h3", {}, names.get(s.prescription_id) || `Exercise ${s.id}`), h("p", {}, describe(s.protocol))),
-        h("button", { type: "button", class: "primary big", onclick: live ? open : start }, live ? "Join" : "Start"),
+        action,
       ),
     );
   }
@@ -72,6 +65,47 @@ export async function render(main) {
   }
   main.append(h("p", {}, h("a", { class: "button secondary big", href: "#/home/progress" }, "See my progress")));
   return () => document.body.classList.remove("home");
+}
+
+const BUSY_RETRY_MS = 1000;
+const BUSY_TRIES = 45; // after a stop the fingers retreat to the open pose first (409 meanwhile)
+
+/**
+ * Start the patient's own scheduled session on its device and open the live screen. While
+ * the device is still busy (409: a previous exercise's fingers retreating) it waits and tries
+ * again; a refusal is told in plain words with the service's reasons.
+ */
+async function startExercise(patientId, session, button, message, open) {
+  button.disabled = true;
+  message.textContent = "Starting…";
+  for (let attempt = 0; button.isConnected; attempt++) {
+    try {
+      await api(`/patients/${patientId}/sessions/${session.id}/start`, { method: "POST", body: {} });
+      message.textContent = "";
+      open();
+      return;
+    } catch (err) {
+      if (err.status === 409 && attempt < BUSY_TRIES) {
+        const now = await api(`/patients/${patientId}/sessions/${session.id}`);
+        if (now.state === "running" || now.state === "paused") return open();
+        if (now.state === "scheduled") {
+          message.textContent = "The device is getting ready. One moment…";
+          await new Promise((resolve) => setTimeout(resolve, BUSY_RETRY_MS));
+          continue;
+        }
+      }
+      button.disabled = false;
+      message.textContent = refusal(err);
+      return;
+    }
+  }
+}
+
+function refusal(err) {
+  if (err.status === 403) return "Your therapist starts this exercise from the clinic. Once it runs, press Join.";
+  const reasons = err.errors.map((e) => e.message).filter(Boolean);
+  const why = reasons.length ? reasons.join("; ") : err.message;
+  return `The exercise could not start: ${why}. Please tell your therapist.`;
 }
 
 /** A session summary in plain words, with encouragement. */
