@@ -23,6 +23,11 @@ from enum import IntEnum
 
 FINGER_IDS: tuple[str, ...] = ("index", "middle", "ring", "little")
 
+# Load-cell tare (docs/safety.md "Load-cell tare"): the largest zero offset the DSP accepts.
+# The S215 measures +/-18 N (sec:sensors); a cell reading more than 10 N with no load has lost
+# over a quarter of its span (overloaded, damaged or mounted under preload) and is refused.
+LOAD_OFFSET_MAX_N = 10.0
+
 
 class Mode(IntEnum):
     """Control mode of one finger."""
@@ -116,6 +121,10 @@ class FingerConfig:
     position: PositionGains = field(default_factory=PositionGains)
     force: ForceGains = field(default_factory=ForceGains)
     stiffness: StiffnessParams = field(default_factory=StiffnessParams)
+    # Load-cell reading at zero force (N), measured by the host's tare with the finger at
+    # rest; the DSP subtracts it from every reading before the supervisor and the force
+    # loops use it (|offset| <= LOAD_OFFSET_MAX_N).
+    load_offset_n: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -17,12 +17,19 @@ Units: mm, rad, N, s; PWM as a fraction in [-1, 1].
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future
 from dataclasses import dataclass
 from enum import Enum
 
-from device.contract import FaultCode, FingerCommand, FingerConfig, FingerRaw, Mode
+from device.contract import (
+    LOAD_OFFSET_MAX_N,
+    FaultCode,
+    FingerCommand,
+    FingerConfig,
+    FingerRaw,
+    Mode,
+)
 from device.kinematics import TickPose
 
 
@@ -57,6 +64,38 @@ class NackError(DeviceError):
         super().__init__(f"device refused the request: {reason}: {detail}")
         self.reason = reason
         self.detail = detail
+
+
+class TareError(DeviceError):
+    """The load-cell tare was refused; no offset was applied and the fingers are IDLE.
+
+    ``finger`` is the finger whose reading was refused (``None``: the whole board, e.g. a
+    firmware without the tare field); ``reason`` says why, in words for the therapist.
+    """
+
+    def __init__(self, finger: int | None, reason: str) -> None:
+        where = "board" if finger is None else f"finger {finger}"
+        super().__init__(f"load-cell tare refused ({where}): {reason}")
+        self.finger = finger
+        self.reason = reason
+
+
+# Tare defaults (docs/safety.md "Load-cell tare"): half a second of telemetry (10 frames at the
+# 20 Hz host link), and a spread a relaxed finger on a sound cell stays under (the cell chain
+# resolves 0.009 N per ADC code with about 0.02 N of noise).
+TARE_DURATION_S = 0.5
+TARE_MAX_STD_N = 0.1
+
+
+@dataclass(frozen=True)
+class TareResult:
+    """One finger's tare: the offset now configured on the board and how it was measured."""
+
+    finger: int
+    offset_n: float  # load-cell reading at zero force, subtracted by the DSP (N)
+    change_n: float  # offset_n minus the offset configured before (N)
+    std_n: float  # spread of the readings at rest (N)
+    samples: int  # telemetry frames averaged
 
 
 class LinkState(Enum):
@@ -178,6 +217,26 @@ class Device(ABC):
         Raises :class:`DeviceConfigError` at once for values the wire cannot carry or a
         geometry that cannot be loaded. The host estimates the finger's pose with exactly the
         values the device received (after int16 quantisation) once the device acknowledges.
+        """
+
+    @abstractmethod
+    def tare(
+        self,
+        fingers: Sequence[int] | None = None,
+        *,
+        duration_s: float = TARE_DURATION_S,
+        max_std_n: float = TARE_MAX_STD_N,
+        max_offset_n: float = LOAD_OFFSET_MAX_N,
+    ) -> dict[int, TareResult]:
+        """Zero the load cells of configured fingers at rest (``None``: every configured one).
+
+        Blocks for about ``duration_s`` of the driver's clock: sets the fingers IDLE (PWM 0),
+        averages each load cell over ``duration_s`` of telemetry, and re-sends each finger's
+        acknowledged configuration with the offset (``FingerConfig.load_offset_n``), so the
+        DSP's supervisor and force loops use the tared force. All or nothing: raises
+        :class:`TareError` (nothing applied, fingers IDLE) when a finger is not configured, not
+        at rest, faulted, its reading spreads more than ``max_std_n`` or its offset exceeds
+        ``max_offset_n``, or the board's firmware has no tare field (protocol < 1.1).
         """
 
     @abstractmethod

@@ -25,20 +25,25 @@ import itertools
 import queue
 import threading
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future
-from dataclasses import dataclass, field
+from concurrent.futures import TimeoutError as FutureTimeout
+from dataclasses import dataclass, field, replace
 from typing import Any, TypeVar
 
 import serial  # type: ignore[import-untyped]
 
-from device.contract import FaultCode, FingerCommand, FingerConfig, Mode
+from device.contract import LOAD_OFFSET_MAX_N, FaultCode, FingerCommand, FingerConfig, Mode
+from device.driver import tare as tare_
 from device.driver.clock import Clock, WallClock, clock_of
 from device.driver.pose import GeometryUnavailableError, PoseEstimator
 from device.interface import (
+    TARE_DURATION_S,
+    TARE_MAX_STD_N,
     ConnectError,
     Device,
     DeviceConfigError,
+    DeviceError,
     DeviceFault,
     DeviceInfo,
     DeviceTimeoutError,
@@ -52,6 +57,8 @@ from device.interface import (
     NotConnectedError,
     SampleCallback,
     StateCallback,
+    TareError,
+    TareResult,
 )
 from device.protocol import (
     ALL_FINGERS,
@@ -151,6 +158,7 @@ class SerialDevice(Device):
         self._faults: deque[DeviceFault] = deque(maxlen=buffer_size)
         self._latest: HostSample | None = None
         self._fault_seen: dict[int, FaultCode] = {}  # latched fault last reported per finger
+        self._estops = 0  # e-stops requested; a tare never re-configures across one
         self._sample_cbs: list[SampleCallback] = []
         self._fault_cbs: list[FaultCallback] = []
         self._state_cbs: list[StateCallback] = []
@@ -246,6 +254,92 @@ class SerialDevice(Device):
 
         return self._request(msg, on_ack=applied)
 
+    def tare(
+        self,
+        fingers: Sequence[int] | None = None,
+        *,
+        duration_s: float = TARE_DURATION_S,
+        max_std_n: float = TARE_MAX_STD_N,
+        max_offset_n: float = LOAD_OFFSET_MAX_N,
+    ) -> dict[int, TareResult]:
+        try:
+            tare_.check_bounds(duration_s, max_std_n, max_offset_n)
+        except ValueError as err:
+            raise DeviceConfigError(str(err)) from err
+        info = self._require_info()
+        if info.protocol < (1, 1):
+            raise TareError(None, f"the board's firmware speaks protocol "
+                            f"{info.protocol[0]}.{info.protocol[1]}, which has no load-cell "
+                            "offset (1.1 or later needed)")  # fmt: skip
+        configs = self.configured()
+        chosen = sorted(configs) if fingers is None else sorted(set(fingers))
+        if not chosen:
+            raise TareError(None, "no configured finger to tare")
+        for f in chosen:
+            self._check_finger(f)
+            if f not in configs:
+                raise TareError(f, "not configured: configure it before the tare")
+        wait = self._ack_timeout * (self._retries + 1) + 0.5  # s, the request's last chance
+        estops = self._estops
+        self._await(self.command({f: FingerCommand(Mode.IDLE) for f in chosen}), wait)
+        # Average the `expected` frames that follow the IDLE acknowledgement plus one period
+        # (a frame sampled before IDLE took effect is not at rest), waiting at most twice the
+        # window on the driver's clock.
+        period = info.telemetry_period_s
+        expected = round(duration_s / period)
+        start = self.now() + period
+        deadline = start + 2.0 * duration_s + 0.5
+        readings: dict[int, list[Any]] = {f: [] for f in chosen}
+
+        def collect(sample: HostSample) -> None:
+            if sample.host_time_s >= start and len(readings[chosen[0]]) < expected:
+                for f in chosen:
+                    readings[f].append(sample.fingers[f].raw)
+
+        unsubscribe = self.subscribe(collect)
+        try:
+            while len(readings[chosen[0]]) < expected and self.now() < deadline:
+                self._clock.sleep(period / 2)
+        finally:
+            unsubscribe()
+        results = {
+            f: tare_.evaluate(f, readings[f], configs[f].load_offset_n, expected, max_std_n,
+                              max_offset_n)
+            for f in chosen
+        }  # fmt: skip
+        done: list[int] = []
+        for f, r in results.items():
+            try:
+                self._await(self._configure_unless_estopped(
+                    f, replace(configs[f], load_offset_n=r.offset_n), estops), wait)
+            except TareError:
+                raise  # e-stopped: no finger is re-configured any more
+            except DeviceError as err:
+                for g in done:  # all or nothing: the fingers already tared get their old offset
+                    with contextlib.suppress(DeviceError):
+                        self._await(self._configure_unless_estopped(g, configs[g], estops), wait)
+                raise TareError(f, f"the board did not take the offset: {err}") from err
+            done.append(f)
+        return results
+
+    def _configure_unless_estopped(
+        self, finger: int, config: FingerConfig, estops: int
+    ) -> Future[None]:
+        """Configure, unless an e-stop was requested since ``estops`` was read: configuring
+        resets a finger and would clear the e-stop's latched fault. The check and the enqueue
+        hold the lock :meth:`estop` counts under, so an e-stop is either seen here or queued
+        (and applied by the board) after the configuration."""
+        with self._lock:
+            if self._estops != estops:
+                raise TareError(finger, "emergency stop during the tare: offset not applied")
+            return self.configure(finger, config)
+
+    def _await(self, fut: Future[None], timeout_s: float) -> None:
+        try:
+            fut.result(timeout_s)
+        except FutureTimeout as err:
+            raise DeviceTimeoutError(f"no answer within {timeout_s:g} s") from err
+
     def command(self, commands: Mapping[int, FingerCommand]) -> Future[None]:
         for finger in commands:
             self._check_finger(finger)
@@ -263,6 +357,8 @@ class SerialDevice(Device):
         return self.command({f: FingerCommand(Mode.IDLE) for f in range(n)})
 
     def estop(self) -> Future[None]:
+        with self._lock:
+            self._estops += 1
         return self._request(EStop())
 
     def clear_faults(self, finger: int | None = None) -> Future[None]:

@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 
 from device.contract import (
     FINGER_IDS,
+    LOAD_OFFSET_MAX_N,
     FaultCode,
     FingerCommand,
     FingerConfig,
@@ -68,7 +69,13 @@ from device.control.rendering import (
     proxy_torque_rendering,
     subspace_rendering,
 )
-from device.control.sensing import FORCE_RANGE_N, force_from_code, qb_from_code, stroke_from_code
+from device.control.sensing import (
+    FORCE_RANGE_N,
+    at_rail,
+    force_from_code,
+    qb_from_code,
+    stroke_from_code,
+)
 from device.control.supervisor import (
     FAULT_IMPLAUSIBLE,
     FAULT_NONE,
@@ -167,6 +174,7 @@ class DspConfig(NamedTuple):
     retreat_pwm: float
     retreat_done_mm: float
     fd_min_step_mm: float
+    load_offset: float  # N, subtracted from the load-cell reading (tare)
 
 
 class DspState(NamedTuple):
@@ -228,6 +236,7 @@ def dsp_config(config: FingerConfig, linkage: Linkage, *, configured: bool = Tru
         retreat_pwm=RETREAT_PWM,
         retreat_done_mm=RETREAT_DONE_MM,
         fd_min_step_mm=FD_MIN_STEP_MM,
+        load_offset=float(config.load_offset_n),
     )  # fmt: skip
 
 
@@ -246,6 +255,7 @@ def _validate(config: FingerConfig) -> None:
         *(v for k, v in config.force.__dict__.items()),
         config.stiffness.stroke_limit_mm, config.stiffness.k_actuator_n_per_mm,
         *config.stiffness.q_limit, *config.stiffness.k_joint_nmm_per_rad,
+        config.load_offset_n,
     ]  # fmt: skip
     if not all(isinstance(v, int | float) and math.isfinite(v) for v in numbers):
         raise bad("every limit, gain and stiffness must be a finite number")
@@ -268,6 +278,11 @@ def _validate(config: FingerConfig) -> None:
         raise bad("stiffness values must be non-negative")
     if int(st.strategy) not in [int(s) for s in RenderStrategy]:
         raise bad(f"unknown rendering strategy {st.strategy!r}")
+    if not abs(config.load_offset_n) <= LOAD_OFFSET_MAX_N:
+        raise bad(
+            f"load-cell offset {config.load_offset_n} N beyond +/-{LOAD_OFFSET_MAX_N} N "
+            "(a cell that far off zero is damaged or preloaded)"
+        )
 
 
 @kernel
@@ -319,13 +334,17 @@ def dsp_step(
         return s
     stroke = stroke_from_code(code_l)
     q_B = qb_from_code(code_b, lk.qb_pot_zero)
-    force = force_from_code(code_f)
+    force_read = force_from_code(code_f)
+    force = force_read - c.load_offset  # tared: what the finger exerts (docs/safety.md)
+    # A load cell at its rail only says "at least this much": the supervisor then sees the
+    # rail value (|F| = range >= any force limit), so a tare never hides a saturated cell.
+    f_check = math.copysign(FORCE_RANGE_N, force_read) if at_rail(code_f) else force
     pose = pose_jacobian(lk, min(max(stroke, 0.0), lk.l_max), q_B)
     mode = s.mode
     driven = mode in (MODE_POSITION, MODE_FORCE, MODE_STIFF_ACT, MODE_STIFF_JOINT)
     force_mode = mode in (MODE_FORCE, MODE_STIFF_ACT, MODE_STIFF_JOINT)
     verdict, sup = supervise(
-        c.limits, s.supervisor, code_l, code_b, stroke, q_B, force, pose.status,
+        c.limits, s.supervisor, code_l, code_b, stroke, q_B, f_check, pose.status,
         pose.q1, pose.q2, pose.c1, pose.c2, s.pwm, driven or mode == MODE_RETREAT,
         force_mode, heartbeat_age_s if driven else 0.0, dt,
     )  # fmt: skip
@@ -333,7 +352,7 @@ def dsp_step(
     integral = s.integral
     if fault == FAULT_NONE and verdict.fault != FAULT_NONE:
         fault, reason, value, event = verdict.fault, verdict.reason, verdict.value, 1
-        mode = safe_mode(reason, force)
+        mode = safe_mode(reason, f_check)
         integral = 0.0
     elif mode == MODE_RETREAT and verdict.fault in (FAULT_RANGE, FAULT_IMPLAUSIBLE, FAULT_STALL):
         fault, reason, value, event = verdict.fault, verdict.reason, verdict.value, 1

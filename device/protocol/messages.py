@@ -12,7 +12,7 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import ClassVar
+from typing import ClassVar, Self
 
 from device.contract import (
     FINGER_IDS,
@@ -30,7 +30,7 @@ from device.contract import (
 from device.protocol import scale as sc
 from device.protocol.framing import MAX_PAYLOAD, Frame, encode_frame
 
-PROTOCOL_MINOR = 0
+PROTOCOL_MINOR = 1  # 1.1: CONFIGURE carries the load-cell offset (tare)
 MAX_FINGERS = len(FINGER_IDS)
 ALL_FINGERS = 0xFF  # finger field value meaning "every finger" (clear faults, board faults)
 MAX_TEXT = 120  # bytes of UTF-8 detail text in NACK and FAULT
@@ -122,6 +122,10 @@ class _Reader:
             return value
         raise MessageError(NackReason.BAD_VALUE, f"{self._what}: finger index {value}")
 
+    def remaining(self) -> int:
+        """Bytes not read yet (optional fields appended by a newer minor version)."""
+        return len(self._p) - self._i
+
     def text(self) -> str:
         n = self.u8()
         if self._i + n > len(self._p):
@@ -169,34 +173,31 @@ class Hello:
         return cls(r.u8(), r.u8())
 
 
+class _Empty:
+    """Codec of a message without payload (trailing bytes of a newer minor are ignored)."""
+
+    MIN_LEN: ClassVar[int] = 0
+
+    def encode(self) -> bytes:
+        return b""
+
+    @classmethod
+    def decode(cls, payload: bytes) -> Self:
+        return cls()
+
+
 @dataclass(frozen=True)
-class Heartbeat:
+class Heartbeat(_Empty):
     """Host is alive; resets the device watchdog (any valid host frame does too)."""
 
     TYPE: ClassVar[MsgType] = MsgType.HEARTBEAT
-    MIN_LEN: ClassVar[int] = 0
-
-    def encode(self) -> bytes:
-        return b""
-
-    @classmethod
-    def decode(cls, payload: bytes) -> Heartbeat:
-        return cls()
 
 
 @dataclass(frozen=True)
-class EStop:
+class EStop(_Empty):
     """Emergency stop: every finger to its safe state, latched until CLEAR_FAULTS."""
 
     TYPE: ClassVar[MsgType] = MsgType.ESTOP
-    MIN_LEN: ClassVar[int] = 0
-
-    def encode(self) -> bytes:
-        return b""
-
-    @classmethod
-    def decode(cls, payload: bytes) -> EStop:
-        return cls()
 
 
 @dataclass(frozen=True)
@@ -217,7 +218,13 @@ class ClearFaults:
 
 @dataclass(frozen=True)
 class Configure:
-    """Geometry id, patient phalanges, safety limits, gains and stiffness of one finger."""
+    """Geometry id, patient phalanges, safety limits, gains and stiffness of one finger.
+
+    Since 1.1 an optional ``i16[FORCE_N]`` load-cell offset (tare) follows the 51 bytes of
+    1.0; it is sent only when non-zero, so an untared configuration is the 1.0 frame and a
+    1.0 board reads it unchanged (a host must not send a tare to a 1.0 board, which would
+    ignore it). Absent, the offset is 0.
+    """
 
     TYPE: ClassVar[MsgType] = MsgType.CONFIGURE
     MIN_LEN: ClassVar[int] = 51
@@ -259,6 +266,7 @@ class Configure:
                 (st.k_joint_nmm_per_rad[1], sc.K_JOINT, "stiffness.k_joint_nmm_per_rad[1]"),
             )
             + struct.pack("<B", int(st.strategy))
+            + (_i16((c.load_offset_n, F, "load_offset_n")) if c.load_offset_n != 0.0 else b"")
         )
 
     @classmethod
@@ -277,6 +285,7 @@ class Configure:
         q_limit = (r.i16(A), r.i16(A))
         k_joint = (r.i16(sc.K_JOINT), r.i16(sc.K_JOINT))
         strategy = RenderStrategy(r.enum(RenderStrategy, "strategy"))
+        load_offset = r.i16(F) if r.remaining() >= 2 else 0.0
         config = FingerConfig(
             finger=FINGER_IDS[geometry],
             proximal_mm=proximal,
@@ -285,6 +294,7 @@ class Configure:
             position=position,
             force=force,
             stiffness=StiffnessParams(stroke_limit, k_ac, q_limit, k_joint, strategy),
+            load_offset_n=load_offset,
         )
         return cls(finger, config)
 

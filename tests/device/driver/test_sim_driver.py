@@ -28,7 +28,7 @@ def finger0(dev):
 def test_handshake_reports_the_board(sim):
     _, dev = sim
     info = dev.info
-    assert info.protocol == (1, 0)
+    assert info.protocol == (1, 1)
     assert info.n_fingers == 1
     assert info.control_period_s == pytest.approx(0.001)
     assert info.telemetry_period_s == pytest.approx(0.05)

@@ -54,6 +54,7 @@ configs = st.builds(
         st.tuples(q(sc.K_JOINT), q(sc.K_JOINT)),
         st.sampled_from(RenderStrategy),
     ),
+    load_offset_n=st.one_of(st.just(0.0), q(sc.FORCE_N)),
 )
 
 

@@ -88,11 +88,27 @@ def _floats(obj) -> list[float]:
 
 def test_configure_carries_every_float_of_the_contract():
     """A field added to FingerConfig without a wire field would be lost: catch it here."""
-    cfg = FingerConfig(finger="index", proximal_mm=50.0, middle_mm=30.0)
+    cfg = FingerConfig(finger="index", proximal_mm=50.0, middle_mm=30.0, load_offset_n=3.1)
     n_floats = len(_floats(cfg))
     payload = m.Configure(0, cfg).encode()
-    # finger byte + geometry byte + one int16 per float + strategy byte
-    assert len(payload) == 2 + 2 * n_floats + 1 == m.Configure.MIN_LEN
+    # finger byte + geometry byte + one int16 per float + strategy byte (+ 1.1's offset)
+    assert len(payload) == 2 + 2 * n_floats + 1 == m.Configure.MIN_LEN + 2
+    assert roundtrip(m.Configure(0, cfg)).config.load_offset_n == 3.1
+
+
+def test_load_cell_offset_is_appended_after_the_1_0_fields_only_when_tared():
+    untared = FingerConfig(finger="index", proximal_mm=50.0, middle_mm=30.0)
+    tared = dataclasses.replace(untared, load_offset_n=-7.5)
+    plain = m.Configure(1, untared).encode()
+    payload = m.Configure(1, tared).encode()
+    assert len(plain) == m.Configure.MIN_LEN  # the 1.0 frame, unchanged
+    assert payload[: m.Configure.MIN_LEN] == plain
+    assert int.from_bytes(payload[51:53], "little", signed=True) == round(-7.5 / sc.FORCE_N)
+    # A 1.0 host's 51-byte CONFIGURE decodes with no offset; a 1.1 one with it.
+    assert m.Configure.decode(plain).config.load_offset_n == 0.0
+    assert m.Configure.decode(payload).config.load_offset_n == -7.5
+    with pytest.raises(sc.ScaleRangeError, match="load_offset_n"):
+        m.Configure(1, dataclasses.replace(untared, load_offset_n=math.inf)).encode()
 
 
 def test_out_of_range_command_is_refused_not_clipped():
