@@ -23,7 +23,8 @@ the gradient of the stroke over the pose (virtual work with tau_B = 0, `eq:stati
 
 The stored geometries were found with :func:`search` (scipy's differential evolution, fixed
 seed, search grid 2 deg) and verified with the project's solvers on the 1-degree grid;
-``python -m device.design.geometry_search --finger F`` reruns it (see docs/device-model.md).
+``exohand design search --finger F`` (or ``python -m device.design.geometry_search``) reruns
+it (see docs/device-model.md).
 """
 
 from __future__ import annotations

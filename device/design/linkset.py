@@ -30,48 +30,27 @@ from device.kinematics.numerical import IK_UNKNOWNS, home_state, newton
 LINKS: tuple[str, ...] = ("EJ", "ED", "CI", "EF", "CD", "BC")
 HOMOTOPY_STEP_MM = 1.0
 
-# tab:ranges_index, tab:ranges_middle, tab:ranges_ring, tab:ranges_little (mm, inclusive).
+# tab:ranges_index, tab:ranges_middle, tab:ranges_ring, tab:ranges_little (mm, inclusive),
+# one row per finger, columns EJ, ED, CI, EF, CD, BC (the order of LINKS).
+_RANGE_ROWS: dict[str, tuple[tuple[int, int], ...]] = {
+    "index": ((30, 48), (35, 45), (16, 20), (20, 35), (9, 20), (36, 46)),
+    "middle": ((30, 48), (40, 55), (16, 20), (15, 30), (9, 20), (36, 46)),
+    "ring": ((30, 48), (35, 45), (16, 20), (20, 35), (9, 20), (36, 46)),
+    "little": ((30, 48), (30, 40), (16, 20), (20, 35), (9, 20), (36, 46)),
+}
 THESIS_RANGES_MM: dict[str, dict[str, tuple[int, int]]] = {
-    "index": {
-        "EJ": (30, 48),
-        "ED": (35, 45),
-        "CI": (16, 20),
-        "EF": (20, 35),
-        "CD": (9, 20),
-        "BC": (36, 46),
-    },
-    "middle": {
-        "EJ": (30, 48),
-        "ED": (40, 55),
-        "CI": (16, 20),
-        "EF": (15, 30),
-        "CD": (9, 20),
-        "BC": (36, 46),
-    },
-    "ring": {
-        "EJ": (30, 48),
-        "ED": (35, 45),
-        "CI": (16, 20),
-        "EF": (20, 35),
-        "CD": (9, 20),
-        "BC": (36, 46),
-    },
-    "little": {
-        "EJ": (30, 48),
-        "ED": (30, 40),
-        "CI": (16, 20),
-        "EF": (20, 35),
-        "CD": (9, 20),
-        "BC": (36, 46),
-    },
+    finger: dict(zip(LINKS, row, strict=True)) for finger, row in _RANGE_ROWS.items()
 }
 
-# tab:results_index .. tab:results_little (mm).
+# tab:results_index .. tab:results_little (mm), columns EJ, ED, CI, EF, CD, BC.
+_RESULT_ROWS: dict[str, tuple[int, ...]] = {
+    "index": (39, 40, 16, 27, 9, 43),
+    "middle": (39, 52, 17, 21, 9, 41),
+    "ring": (39, 38, 16, 29, 10, 42),
+    "little": (42, 32, 16, 23, 9, 43),
+}
 THESIS_RESULTS_MM: dict[str, dict[str, int]] = {
-    "index": {"EJ": 39, "ED": 40, "CI": 16, "EF": 27, "CD": 9, "BC": 43},
-    "middle": {"EJ": 39, "ED": 52, "CI": 17, "EF": 21, "CD": 9, "BC": 41},
-    "ring": {"EJ": 39, "ED": 38, "CI": 16, "EF": 29, "CD": 10, "BC": 42},
-    "little": {"EJ": 42, "ED": 32, "CI": 16, "EF": 23, "CD": 9, "BC": 43},
+    finger: dict(zip(LINKS, row, strict=True)) for finger, row in _RESULT_ROWS.items()
 }
 
 
