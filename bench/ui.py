@@ -57,6 +57,70 @@ FOREGROUND_ARGS = [
 ]
 
 
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+PAGE_METRICS = ("TaskDuration", "ScriptDuration", "LayoutDuration", "RecalcStyleDuration")
+
+
+def _descendants(root: int) -> list[int]:
+    """Pids of every live process under ``root`` (from /proc; Linux)."""
+    children: dict[int, list[int]] = {}
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as f:
+                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue
+        children.setdefault(ppid, []).append(int(d))
+    out, todo = [], [root]
+    while todo:
+        pid = todo.pop()
+        for c in children.get(pid, []):
+            out.append(c)
+            todo.append(c)
+    return out
+
+
+def _role(pid: int) -> str | None:
+    """'service', 'renderer', 'browser' (browser, GPU/viz, network, other helpers) or None
+    (the Playwright driver itself, not part of what is measured)."""
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            cmd = f.read().replace(b"\0", b" ")  # Chromium rewrites its own title
+    except OSError:
+        return None
+    if b"app.entry" in cmd:
+        return "service"
+    if b"chromium" not in cmd.split(b" ", 1)[0]:
+        return None
+    return "renderer" if b"--type=renderer" in cmd else "browser"
+
+
+def cpu_by_role() -> dict[str, float]:
+    """CPU seconds (user + system) so far of the service and of Chromium's processes under
+    this bench process, by role; a process that exits between two readings is lost, so the
+    readings are taken while every viewer's page is open."""
+    out = {"service": 0.0, "renderer": 0.0, "browser": 0.0}
+    for pid in _descendants(os.getpid()):
+        role = _role(pid)
+        if role is None:
+            continue
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        out[role] += (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime, stime
+    return out
+
+
+def page_metrics(cdp) -> dict[str, float]:  # type: ignore[no-untyped-def]
+    """Chromium's main-thread counters of one page (CDP Performance.getMetrics), s."""
+    got = {m["name"]: m["value"] for m in cdp.send("Performance.getMetrics")["metrics"]}
+    return {k: float(got.get(k, 0.0)) for k in PAGE_METRICS}
+
+
 class SessionEndedEarlyError(RuntimeError):
     """The device or the runner ended the measured session (e.g. the board's host watchdog
     when the machine is starved of CPU): the run is reported and repeated."""
@@ -131,8 +195,12 @@ def run(
         page.goto(f"{service.url}/#/patients/{PATIENT_ID}/sessions/{s['id']}")
         wait_js(page, "window.exohandLive && window.exohandLive.stream.ws !== null", 20)
         pages.append(page)
+    cdps = []
     for page in pages:
         wait_js(page, "window.exohandLive.stream.ws.readyState === 1", 20)
+        cdp = page.context.new_cdp_session(page)
+        cdp.send("Performance.enable")
+        cdps.append(cdp)
     deadline = time.monotonic() + 30.0
     while True:  # after a stop the fingers RETREAT to the open pose; the board refuses a new
         # configuration until they are done (answered 409), so the next run waits for that
@@ -142,7 +210,10 @@ def run(
         if r.status_code != 409 or time.monotonic() > deadline:
             raise RuntimeError(f"session {s['id']} did not start: {r.status_code} {r.text}")
         time.sleep(0.5)
-    time.sleep(duration_s + WARM_UP_S)
+    time.sleep(WARM_UP_S)
+    cpu0, m0, t0 = cpu_by_role(), [page_metrics(c) for c in cdps], time.monotonic()
+    time.sleep(duration_s)
+    cpu1, m1, wall = cpu_by_role(), [page_metrics(c) for c in cdps], time.monotonic() - t0
     service.api("POST", f"/patients/{PATIENT_ID}/sessions/{s['id']}/stop", token, json={})
     deadline = time.monotonic() + 20.0
     while service.api("GET", f"/patients/{PATIENT_ID}/sessions/{s['id']}/live", token).json()[
@@ -174,7 +245,18 @@ def run(
             f"events: {[(e['t_s'], e['kind'], e['message']) for e in events][-5:]}"
         )
     a = np.asarray(lat)
+    per_viewer_min = 60.0 / (viewers * wall)
+    main_thread = {k: sum(b[k] - a_[k] for a_, b in zip(m0, m1, strict=True)) for k in PAGE_METRICS}
     return {
+        "cpu_s_per_viewer_min_renderer": (cpu1["renderer"] - cpu0["renderer"]) * per_viewer_min,
+        "cpu_s_per_viewer_min_browser": (cpu1["browser"] - cpu0["browser"]) * per_viewer_min,
+        "cpu_s_per_min_service": (cpu1["service"] - cpu0["service"]) * 60.0 / wall,
+        "task_s_per_viewer_min": main_thread["TaskDuration"] * per_viewer_min,
+        "script_s_per_viewer_min": main_thread["ScriptDuration"] * per_viewer_min,
+        "layout_style_s_per_viewer_min": (
+            main_thread["LayoutDuration"] + main_thread["RecalcStyleDuration"]
+        ) * per_viewer_min,
+        "load_1min": os.getloadavg()[0],
         "p50": float(np.percentile(a, 50)),
         "p99": float(np.percentile(a, 99)),
         "max": float(a.max()),
@@ -234,6 +316,15 @@ def main() -> None:
              f"{med(v, 'samples'):.0f}, {med(v, 'dropped'):.0f}"),
             (f"{v} viewer(s): main-thread draw time per frame, ms",
              f"{med(v, 'draw_ms_per_frame'):.1f}"),
+            (f"{v} viewer(s): CPU s per viewer-minute: renderer / browser+GPU share",
+             f"{med(v, 'cpu_s_per_viewer_min_renderer'):.2f} / "
+             f"{med(v, 'cpu_s_per_viewer_min_browser'):.2f}"),
+            (f"{v} viewer(s): page main thread s per viewer-minute: tasks / script / layout+style",
+             f"{med(v, 'task_s_per_viewer_min'):.2f} / {med(v, 'script_s_per_viewer_min'):.2f} / "
+             f"{med(v, 'layout_style_s_per_viewer_min'):.2f}"),
+            (f"{v} viewer(s): service CPU s per minute", f"{med(v, 'cpu_s_per_min_service'):.2f}"),
+            (f"{v} viewer(s): 1-min load average during the runs (median)",
+             f"{med(v, 'load_1min'):.1f}"),
         ]  # fmt: skip
     rows.append(("runs ended early by the device and repeated", str(len(failed))))
     rows += [("  ended early", f[:150]) for f in failed]
@@ -245,6 +336,13 @@ def main() -> None:
             "draw_latency_p99_ms_1_viewer": round(med(1, "p99"), 1),
             "draw_latency_p50_ms_10_viewers": round(med(10, "p50"), 1),
             "draw_latency_p99_ms_10_viewers": round(med(10, "p99"), 1),
+            "cpu_s_per_viewer_min_1_viewer": round(
+                med(1, "cpu_s_per_viewer_min_renderer") + med(1, "cpu_s_per_viewer_min_browser"), 2
+            ),
+            "cpu_s_per_viewer_min_10_viewers": round(
+                med(10, "cpu_s_per_viewer_min_renderer") + med(10, "cpu_s_per_viewer_min_browser"),
+                2,
+            ),
             "fingers": len(fingers),
             "runs_ended_early": len(failed),
         }

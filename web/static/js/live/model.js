@@ -162,9 +162,13 @@ export class LiveModel {
 
 /**
  * Draws `views` (each with draw()) in the next animation frame after new samples arrive, and
- * only then: no frame is requested while nothing changed. Every sample's latency is taken
- * after the frame's drawing has run (uPlot commits in a microtask queued by setData, before
- * ours).
+ * only then: no frame is requested while nothing changed; all samples that arrived since the
+ * last frame are drawn together. A view's draw() may return `true` (it drew the samples, e.g.
+ * a plot) or `false` (it skipped: off screen or nothing new); a view with an `onShow` property
+ * gets a callback that redraws it when it comes back on screen. Every sample's latency is
+ * taken after the first frame in which a view drew it (or, if no view reports, after the
+ * frame), once that drawing has run: uPlot commits in a microtask queued by setData, before
+ * ours.
  */
 export class FrameLoop {
   constructor(model, views) {
@@ -174,18 +178,27 @@ export class FrameLoop {
     this.drawMs = 0; // total main-thread time spent drawing, ms
     this.running = true;
     this.pending = false;
+    this.forced = false;
     this.frame = () => {
       this.pending = false;
-      if (!this.running || !this.model.dirty) return;
+      if (!this.running || !(this.model.dirty || this.forced)) return;
       const t0 = performance.now();
       this.model.dirty = false;
-      for (const v of this.views) v.draw();
+      this.forced = false;
+      let drew = false;
+      let reported = false;
+      for (const v of this.views) {
+        const r = v.draw();
+        if (r === true) drew = true;
+        if (r === true || r === false) reported = true;
+      }
       this.frames += 1;
       queueMicrotask(() => {
-        this.model.drawn(nowS());
+        if (drew || !reported) this.model.drawn(nowS());
         this.drawMs += performance.now() - t0;
       });
     };
+    for (const v of views) if ("onShow" in v) v.onShow = () => this.invalidate();
     model.onDirty = () => this.request();
     this.request();
   }
@@ -195,6 +208,12 @@ export class FrameLoop {
       this.pending = true;
       requestAnimationFrame(this.frame);
     }
+  }
+
+  /** Draw in the next frame even without new samples (a view came back on screen). */
+  invalidate() {
+    this.forced = true;
+    this.request();
   }
 
   stop() {

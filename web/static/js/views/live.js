@@ -4,7 +4,7 @@ import { api, apiAll } from "../api.js";
 import { PROTOCOL_NAMES, stateBadge } from "../components.js";
 import { clear, fmt, fmtDuration, h } from "../dom.js";
 import { field, select } from "../forms.js";
-import { HandView } from "../live/hand.js";
+import { HandCanvas } from "../live/hand.js";
 import { FingerPlots } from "../live/plots.js";
 import { LiveSession } from "../live/session-view.js";
 import { isTerminal } from "../live/stream.js";
@@ -72,7 +72,7 @@ export async function render(main, [patientId, sessionId]) {
     summaryHolder,
   );
 
-  const hand = new HandView(handHolder, model, { lengths: lengthsFrom(measurements) });
+  const hand = new HandCanvas(handHolder, model, { lengths: lengthsFrom(measurements) });
   const plots = model.fingers.map((f) => new FingerPlots(plotsHolder, f, model.rings[f], Math.min(560, Math.max(360, plotsHolder.clientWidth - 20))));
   let emgQuality = null;
   if (session.protocol.kind === "emg_mirrored") {
@@ -93,6 +93,7 @@ export async function render(main, [patientId, sessionId]) {
     },
   };
   let qualityShownAt = 0;
+  const qualityCells = {}; // built once; each refresh only rewrites changed texts
   const qualityView = {
     draw() {
       const now = performance.now();
@@ -106,7 +107,13 @@ export async function render(main, [patientId, sessionId]) {
         ["Latency to screen p50 / p99", `${fmt(q.drawP50, 0)} / ${fmt(q.drawP99, 0)} ms`],
         ["EMG channel quality", session.protocol.kind === "emg_mirrored" ? (emgQuality === null ? "–" : `calibration score ${emgQuality.toFixed(2)}`) : "not an EMG session"],
       ];
-      clear(quality).append(...rows.flatMap(([k, v]) => [h("dt", {}, k), h("dd", { "data-quality": k }, String(v))]));
+      for (const [k, v] of rows) {
+        if (!qualityCells[k]) {
+          qualityCells[k] = h("dd", { "data-quality": k });
+          quality.append(h("dt", {}, k), qualityCells[k]);
+        }
+        setText(qualityCells[k], String(v));
+      }
     },
   };
   const renderEvents = () => {
