@@ -73,6 +73,15 @@ RAMP_MM = (10.0, 30.0)
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 
 
+def die_with_parent() -> None:
+    """In a child before exec: SIGTERM when this benchmark dies (even by SIGKILL), so no
+    service or board process outlives it (Linux ``PR_SET_PDEATHSIG``)."""
+    import ctypes
+    import signal
+
+    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG = 1
+
+
 def percentile(values: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(values), q)) if values else math.nan
 
@@ -96,6 +105,7 @@ class Service:
             [sys.executable, "-m", "app.entry", "serve", "--port", str(self.port),
              "--database-url", f"sqlite:///{folder}/service.db", "--log-level", "warning"],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
+            preexec_fn=die_with_parent,
         )  # fmt: skip
         deadline = time.monotonic() + 90.0
         while True:
@@ -161,6 +171,7 @@ class Boards:
                  "--seed", str(seed), "--no-control", "--priority", "0"],
                 stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                 text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+                preexec_fn=die_with_parent,
             )  # fmt: skip
             self.procs.append(proc)
             self._pending.append(proc)
