@@ -12,11 +12,12 @@ from typing import Annotated, TypeVar
 from argon2 import PasswordHasher
 from fastapi import Depends, Path, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from app.api.problems import ProblemError, conflict, forbidden, not_found
-from app.auth.access import can_see_patient, can_treat
+from app.auth.access import can_treat, visible_patients
 from app.auth.audit import Caller
 from app.auth.tokens import find_token
 from app.config import Settings
@@ -90,9 +91,12 @@ StaffCaller = Annotated[Caller, Depends(require_staff)]
 def readable_patient(
     db: Db, caller: CurrentCaller, patient_id: Annotated[int, Path(ge=1)]
 ) -> Patient:
-    """The patient of the path, if the caller may see it (404 otherwise, existence hidden)."""
-    patient = db.get(Patient, patient_id)
-    if patient is None or not can_see_patient(db, caller.user, patient_id):
+    """The patient of the path, if the caller may see it (404 otherwise, existence hidden);
+    existence and access in one query."""
+    patient = db.scalars(
+        select(Patient).where(Patient.id == patient_id, visible_patients(caller.user))
+    ).first()
+    if patient is None:
         raise not_found("patient", patient_id)
     return patient
 

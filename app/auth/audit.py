@@ -1,7 +1,9 @@
 """Writing the append-only audit log.
 
 Entries join the caller's unit of work: a change and its audit entry commit together, and a
-read is committed with the request. Patient-data reads produce one entry per patient seen.
+read is committed with the request. A read of a list is one entry naming every row it showed
+(``detail["ids"]``) and linking every patient among them (:class:`AuditEventPatient`), so
+"who read patient X when" stays one indexed query (:func:`concerning_patient`).
 """
 
 from __future__ import annotations
@@ -10,12 +12,16 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import insert
+from sqlalchemy import ColumnElement, insert, or_, select
 from sqlalchemy.orm import Session
 
 from app.db.base import utcnow
 from app.db.enums import AuditAction, Role
-from app.db.models import AuditEvent, User
+from app.db.models import AuditEvent, AuditEventPatient, User
+
+# Core tables: the list-read INSERTs skip the ORM's per-row bookkeeping (the hot path).
+EVENTS = AuditEvent.__table__
+PATIENT_LINKS = AuditEventPatient.__table__
 
 
 @dataclass(frozen=True)
@@ -67,21 +73,41 @@ def record_reads(
     resource_type: str,
     rows: Iterable[tuple[object, int | None]],
 ) -> None:
-    """One READ entry per ``(resource_id, patient_id)`` in a single INSERT."""
-    now = utcnow()
-    values: list[dict[str, Any]] = [
-        {
-            "occurred_at": now,
-            "actor_user_id": caller.id,
-            "actor_role": caller.role,
-            "action": AuditAction.READ,
-            "resource_type": resource_type,
-            "resource_id": None if rid is None else str(rid),
-            "patient_id": pid,
-            "client": caller.client,
-            "detail": {},
-        }
-        for rid, pid in rows
-    ]
-    if values:
-        db.execute(insert(AuditEvent), values)
+    """One READ entry for a list of ``(resource_id, patient_id)`` rows shown to ``caller``.
+
+    The entry's ``detail["ids"]`` names the rows in order; every distinct patient among
+    them gets a link row (one INSERT). ``patient_id`` is set when exactly one patient is
+    concerned. Nothing is written for an empty list (nothing was read).
+    """
+    rows = list(rows)
+    if not rows:
+        return
+    patient_ids = sorted({pid for _, pid in rows if pid is not None})
+    event_id = db.scalar(
+        insert(EVENTS)
+        .values(
+            occurred_at=utcnow(),
+            actor_user_id=caller.id,
+            actor_role=caller.role,
+            action=AuditAction.READ,
+            resource_type=resource_type,
+            resource_id=None,
+            patient_id=patient_ids[0] if len(patient_ids) == 1 else None,
+            client=caller.client,
+            detail={"ids": [rid for rid, _ in rows]},
+        )
+        .returning(EVENTS.c.id)
+    )
+    if len(patient_ids) > 1:
+        db.execute(
+            insert(PATIENT_LINKS),
+            [{"audit_event_id": event_id, "patient_id": pid} for pid in patient_ids],
+        )
+
+
+def concerning_patient(patient_id: int) -> ColumnElement[bool]:
+    """SQL condition on :class:`AuditEvent`: the entry concerns patient ``patient_id``."""
+    linked = select(AuditEventPatient.audit_event_id).where(
+        AuditEventPatient.patient_id == patient_id
+    )
+    return or_(AuditEvent.patient_id == patient_id, AuditEvent.id.in_(linked))

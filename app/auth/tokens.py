@@ -10,7 +10,7 @@ import secrets
 from datetime import datetime, timedelta
 
 from sqlalchemy import select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, contains_eager
 
 from app.db.base import utcnow
 from app.db.models import AuthToken, User
@@ -30,9 +30,15 @@ def issue_token(db: Session, user: User, ttl_s: float) -> tuple[str, datetime]:
 
 
 def find_token(db: Session, token: str) -> AuthToken | None:
-    """The live token record for ``token`` (not expired, not revoked, user active), or None."""
+    """The live token record for ``token`` (not expired, not revoked, user active), or None.
+
+    One indexed lookup by digest that loads the user with it (no password hashing here:
+    argon2 runs only at login)."""
     row = db.scalars(
-        select(AuthToken).join(AuthToken.user).where(AuthToken.token_sha256 == digest(token))
+        select(AuthToken)
+        .join(AuthToken.user)
+        .options(contains_eager(AuthToken.user))
+        .where(AuthToken.token_sha256 == digest(token))
     ).first()
     if row is None or row.revoked_at is not None or row.expires_at <= utcnow():
         return None

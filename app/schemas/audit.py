@@ -5,6 +5,8 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
+from pydantic import Field
+
 from app.db.enums import AuditAction, Role
 from app.schemas.common import Out
 
@@ -17,6 +19,7 @@ class AuditEventOut(Out):
     action: AuditAction
     resource_type: str
     resource_id: str | None
-    patient_id: int | None
+    patient_id: int | None = Field(description="the one patient concerned, if exactly one")
+    patient_ids: list[int] = Field(description="every patient the entry concerns (list reads)")
     client: str | None
     detail: dict[str, Any]

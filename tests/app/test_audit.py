@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 from sqlalchemy import func, select
+from sqlalchemy.orm import Session
 
 from app.db.enums import AuditAction
 from app.db.models import AuditEvent
@@ -19,6 +20,13 @@ def _entries_after(w: World, last_id: int) -> list[AuditEvent]:
         return list(
             db.scalars(select(AuditEvent).where(AuditEvent.id > last_id).order_by(AuditEvent.id))
         )
+
+
+def _entries_after_in(db: Session, last_id: int) -> list[AuditEvent]:
+    """Entries after ``last_id`` loaded in ``db`` (their patient links load on access)."""
+    return list(
+        db.scalars(select(AuditEvent).where(AuditEvent.id > last_id).order_by(AuditEvent.id))
+    )
 
 
 def _last_id(w: World) -> int:
@@ -53,8 +61,13 @@ def test_patient_reads_and_all_changes_are_audited(matrix_world: World, method: 
             assert any(e.action is AuditAction.READ and e.resource_type == "user" for e in mine)
         elif path == "/api/v1/patients":
             seen = {p["id"] for p in r.json()["items"]}
-            audited = {e.patient_id for e in mine if e.action is AuditAction.READ}
-            assert seen and audited == seen
+            with w.db() as db:
+                reads = [
+                    set(e.patient_ids)
+                    for e in _entries_after_in(db, before)
+                    if e.actor_user_id == user_id and e.action is AuditAction.READ
+                ]
+            assert seen and reads == [seen], "one read entry naming every patient listed"
     else:
         changes = [
             e
@@ -107,6 +120,41 @@ def test_the_audit_log_is_listed_newest_first_and_filtered_by_patient(world: Wor
     assert r.status_code == 200
     page = r.json()
     assert page["total"] >= 1 and len(page["items"]) <= 5
-    assert {e["patient_id"] for e in page["items"]} == {world.other_patient_id}
+    assert all(world.other_patient_id in e["patient_ids"] for e in page["items"])
     ids = [e["id"] for e in page["items"]]
     assert ids == sorted(ids, reverse=True)
+
+
+def test_who_read_a_patient_when_includes_the_list_reads_that_showed_it(world: World):
+    """The reader's patient filter finds a patient's own reads and every list read that
+    showed the patient (one entry per list request), with who and when; a list that did
+    not show the patient is not among them."""
+    w = world
+    before = _last_id(w)
+    listed = w.client.get("/api/v1/patients", headers=w.headers("admin"))
+    assert {w.patient_id, w.other_patient_id} <= {p["id"] for p in listed.json()["items"]}
+    own = w.client.get("/api/v1/patients", headers=w.headers("other_therapist"))
+    assert [p["id"] for p in own.json()["items"]] == [w.other_patient_id]
+    w.client.get(f"/api/v1/patients/{w.patient_id}", headers=w.headers("therapist"))
+    r = w.client.get(
+        "/api/v1/audit-events",
+        headers=w.headers("admin"),
+        params={"patient_id": w.patient_id, "action": "read", "limit": 200},
+    )
+    assert r.status_code == 200, r.text
+    new = [e for e in r.json()["items"] if e["id"] > before]
+    who = [(e["actor_user_id"], e["resource_type"]) for e in new]
+    assert who == [(w.users["therapist"].id, "patient"), (w.users["admin"].id, "patient")]
+    single, listing = new
+    assert single["patient_id"] == w.patient_id and single["patient_ids"] == [w.patient_id]
+    assert listing["patient_id"] is None  # a list read concerns several patients
+    assert {w.patient_id, w.other_patient_id} <= set(listing["patient_ids"])
+    assert listing["detail"]["ids"] == [p["id"] for p in listed.json()["items"]]
+    assert all(e["occurred_at"] for e in new)
+    with w.db() as db:  # one entry per list request, not one per patient row
+        entries = [e for e in _entries_after_in(db, before) if e.resource_type == "patient"]
+        assert [(e.actor_user_id, len(e.patient_ids)) for e in entries] == [
+            (w.users["admin"].id, len(listed.json()["items"])),
+            (w.users["other_therapist"].id, 1),
+            (w.users["therapist"].id, 1),
+        ]

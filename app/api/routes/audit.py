@@ -6,9 +6,11 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query
 from sqlalchemy import select
+from sqlalchemy.orm import selectinload
 
 from app.api.deps import AdminCaller, Db
 from app.api.pagination import Page, Paging, fetch_page
+from app.auth.audit import concerning_patient
 from app.db.enums import AuditAction
 from app.db.models import AuditEvent
 from app.schemas.audit import AuditEventOut
@@ -25,10 +27,15 @@ def list_audit_events(
     actor_user_id: Annotated[int | None, Query(ge=1)] = None,
     action: Annotated[AuditAction | None, Query()] = None,
 ) -> Page[AuditEventOut]:
-    """Audit entries, newest first, optionally filtered."""
-    stmt = select(AuditEvent).order_by(AuditEvent.id.desc())
+    """Audit entries, newest first, optionally filtered; ``patient_id`` selects every entry
+    concerning that patient (its own reads and changes, and the list reads that showed it)."""
+    stmt = (
+        select(AuditEvent)
+        .options(selectinload(AuditEvent.patient_links))
+        .order_by(AuditEvent.id.desc())
+    )
     if patient_id is not None:
-        stmt = stmt.where(AuditEvent.patient_id == patient_id)
+        stmt = stmt.where(concerning_patient(patient_id))
     if actor_user_id is not None:
         stmt = stmt.where(AuditEvent.actor_user_id == actor_user_id)
     if action is not None:

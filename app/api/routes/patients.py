@@ -6,7 +6,6 @@ from typing import Annotated
 
 from fastapi import APIRouter, Path, Query
 from sqlalchemy import or_, select
-from sqlalchemy.orm import selectinload
 
 from app.api.deps import (
     AdminCaller,
@@ -39,20 +38,28 @@ def list_patients(
     ] = None,
 ) -> Page[PatientOut]:
     """The patients the caller may see, by identifier."""
-    stmt = (
-        select(Patient)
-        .where(visible_patients(caller.user))
-        .options(selectinload(Patient.therapists))
-        .order_by(Patient.identifier)
-    )
+    stmt = select(Patient).where(visible_patients(caller.user)).order_by(Patient.identifier)
     if q:
         like = f"%{q.lower()}%"
         stmt = stmt.where(or_(Patient.identifier.ilike(like), Patient.diagnosis.ilike(like)))
     rows, total = fetch_page(db, stmt, page)
+    therapists = _therapist_ids(db, [p.id for p in rows])
+    items = [PatientOut.of(p, therapists[p.id]) for p in rows]
     audit.record_reads(db, caller, "patient", [(p.id, p.id) for p in rows])
-    items = [PatientOut.of(p) for p in rows]
-    db.commit()
+    db.commit()  # the read's audit entry, last: the write lock is held only for the commit
     return Page(items=items, total=total, limit=page.limit, offset=page.offset)
+
+
+def _therapist_ids(db: Db, patient_ids: list[int]) -> dict[int, list[int]]:
+    """Assigned therapists per patient in one query (ids ascending), no user rows loaded."""
+    out: dict[int, list[int]] = {pid: [] for pid in patient_ids}
+    if patient_ids:
+        links = select(PatientTherapist.patient_id, PatientTherapist.therapist_id).where(
+            PatientTherapist.patient_id.in_(patient_ids)
+        )
+        for pid, tid in db.execute(links.order_by(PatientTherapist.therapist_id)):
+            out[pid].append(tid)
+    return out
 
 
 @router.post("", response_model=PatientOut, status_code=201)

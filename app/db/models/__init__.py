@@ -1,6 +1,6 @@
 """All ORM models; importing this package registers every table on ``Base.metadata``."""
 
-from app.db.models.audit import AuditEvent
+from app.db.models.audit import AuditEvent, AuditEventPatient
 from app.db.models.devices import Device
 from app.db.models.patients import (
     EmgCalibration,
@@ -16,6 +16,7 @@ from app.db.models.users import AuthToken, User
 
 __all__ = [
     "AuditEvent",
+    "AuditEventPatient",
     "AuthToken",
     "Device",
     "EmgCalibration",
