@@ -6,6 +6,12 @@ synthetic armband by default, :func:`synthetic_source_for`). The mirrored sessio
 position references through :class:`CollectingPort`, which hands them to the runner instead
 of a device, so the runner stays the only writer to the device.
 
+Signal quality: every raw chunk also goes to a :class:`device.emg.quality.QualityMonitor`
+(the mirrored session's publisher), which reports each channel's RMS, offset, clipped and
+mains share and its flags (flat, saturated, line noise) over the last second, twice a
+second; :meth:`EmgProgram.attach_stream` sends those reports to the session's viewers
+(``{"type": "emg_quality", ...}`` on the WebSocket stream, droppable like telemetry).
+
 Gain (assumption, ``docs/service-design.md``): it scales the finger activations, realised
 through the mapper's dead zone and full-activation points (both divided by the gain; full
 activation is capped at 1, so a gain below 1 cannot slow the finger beyond that).
@@ -13,6 +19,7 @@ activation is capped at 1, so a gain below 1 cannot slow the finger beyond that)
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Mapping
 from dataclasses import replace
 
@@ -23,6 +30,7 @@ from device.contract import FINGER_IDS, FaultCode, FingerCommand, FingerLimits, 
 from device.emg.calibration import Calibration
 from device.emg.mapping import ACTIVATION_SOURCE, MappingSettings
 from device.emg.pipeline import EmgPipeline
+from device.emg.quality import QualityMonitor
 from device.emg.session import MirroredSession, SessionState
 from device.emg.sources.synthetic import (
     CALIBRATED_FINGERS,
@@ -151,14 +159,25 @@ class EmgProgram(Program):
         mapper_limits = {name: capped.get(Finger(name), FingerLimits()) for name in FINGER_IDS}
         self.mapper_limits = capped
         self.port = CollectingPort(fingers)
+        self.quality = QualityMonitor()
         self.session = MirroredSession(
             source,
             EmgPipeline(calibration, mapper_limits, mapping=mapping_for_gain(p.gain)),
             self.port,
             clock=clock,
+            publisher=self.quality,
         )
         self.counters = {f: Excursions() for f in fingers}
         self.movements = 0
+
+    def attach_stream(self, publish: Callable[[str], None]) -> None:
+        """Send the per-channel quality reports (2 Hz) to ``publish`` as JSON text, with
+        the session time ``t_s`` (s) of the report."""
+
+        def emit(report: dict[str, object]) -> None:
+            publish(json.dumps({**report, "t_s": round(self.elapsed_s, 3)}))
+
+        self.quality.emit = emit
 
     @property
     def prescribed_repetitions(self) -> None:

@@ -407,6 +407,8 @@ class SessionManager:
         actor_user_id: int,
     ) -> None:
         broadcaster = self.broadcaster(s.id)
+        if isinstance(program, EmgProgram):  # per-channel EMG quality to the viewers, 2 Hz
+            program.attach_stream(broadcaster.publish_telemetry)
         session_id = s.id
         recorder = SessionRecorder(
             self.session_factory,
