@@ -263,18 +263,23 @@ class RealTimeServer:
                 os.close(fd)
 
     def _serve_until(self, deadline: float) -> None:
+        """Serve the host (and commands) until ``deadline``. A loop already past it still
+        polls once: the board's UART receives whatever the control loop is doing, so a late
+        loop must not leave the host's heartbeats unread (a false WATCHDOG trip)."""
         clock = self._clock
-        while True:
-            timeout = deadline - clock()
-            if timeout <= 0 or self._stopping:
-                return
+        while not self._stopping:
+            timeout = max(0.0, deadline - clock())
             fds = [*self.transport.fds(), self._wake_r]
             if self._control_fd is not None:
                 fds.append(self._control_fd)
             try:
                 readable, _, _ = select.select(fds, [], [], timeout)
             except (OSError, ValueError):
+                if timeout == 0.0:
+                    return
                 continue  # an fd closed by unplug between fds() and select
+            if not readable:
+                return  # the deadline came (or the poll of a late loop found nothing)
             for fd in readable:
                 if fd == self._wake_r:
                     with contextlib.suppress(BlockingIOError):
@@ -289,6 +294,8 @@ class RealTimeServer:
                     if data:
                         self.link.receive(data)
                         self.transport.write(self.link.take_output())
+            if timeout == 0.0:
+                return  # late: one poll, then the tick
 
     def _run_calls(self) -> None:
         while True:
