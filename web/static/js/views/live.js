@@ -141,6 +141,7 @@ export async function render(main, [patientId, sessionId]) {
     }
   });
   live.start([...plots, hand, status, qualityView]);
+  import("../live/emg-quality.js").then((m) => m.mountEmgQuality(live, quality)); // per-channel EMG quality (stream `emg_quality`)
   if (isTerminal(session.state)) model.emit("state", session.state);
   live.estopButton.focus();
   return () => live.dispose();
