@@ -160,6 +160,18 @@ export class LiveModel {
   }
 }
 
+// Graceful degradation when the machine is short of CPU (many viewers on one computer): the
+// lag of a frame = the newest sample's transport lag (driver -> message handled in the page,
+// which grows when the service or this page's main thread wait for a core) plus the frame's
+// own drawing time (not the time a sample waits for a coalesced frame, which would keep it
+// coalescing). Its EWMA (about 10 frames) above LAG_HIGH_MS makes the loop redraw at most
+// every COALESCE_MS, drawing all samples that arrived in between at once (none is dropped or
+// skipped; their latency counts the wait); below LAG_LOW_MS it redraws with every sample again.
+export const LAG_HIGH_MS = 50;
+export const LAG_LOW_MS = 20;
+export const COALESCE_MS = 100;
+const LAG_EWMA = 0.1;
+
 /**
  * Draws `views` (each with draw()) in the next animation frame after new samples arrive, and
  * only then: no frame is requested while nothing changed; all samples that arrived since the
@@ -179,10 +191,28 @@ export class FrameLoop {
     this.running = true;
     this.pending = false;
     this.forced = false;
+    this.lagMs = 0; // EWMA of the frames' lag, ms (see LAG_HIGH_MS)
+    this.minIntervalMs = 0; // COALESCE_MS while the machine is short of CPU
+    this.coalescedFrames = 0; // frames drawn while coalescing
+    this.lastDrawAt = -Infinity;
+    this.timer = null;
     this.frame = () => {
       this.pending = false;
       if (!this.running || !(this.model.dirty || this.forced)) return;
       const t0 = performance.now();
+      const wait = this.lastDrawAt + this.minIntervalMs - t0;
+      if (wait > 4) {
+        // coalescing: come back when the interval is over (a timer, not idle frames)
+        if (this.timer === null) this.timer = setTimeout(() => {
+          this.timer = null;
+          this.request();
+        }, wait);
+        return;
+      }
+      this.lastDrawAt = t0;
+      if (this.minIntervalMs) this.coalescedFrames += 1;
+      const m = this.model;
+      const transportMs = m.arrivalN ? m.arrival[(m.arrivalN - 1) % LATENCY_CAPACITY] : null;
       this.model.dirty = false;
       this.forced = false;
       let drew = false;
@@ -194,7 +224,10 @@ export class FrameLoop {
       }
       this.frames += 1;
       queueMicrotask(() => {
-        if (drew || !reported) this.model.drawn(nowS());
+        if (drew || !reported) {
+          this.model.drawn(nowS());
+          if (transportMs !== null) this.adapt(transportMs + performance.now() - t0);
+        }
         this.drawMs += performance.now() - t0;
       });
     };
@@ -203,8 +236,15 @@ export class FrameLoop {
     this.request();
   }
 
+  /** Update the lag estimate with one drawn frame's lag (ms, see LAG_HIGH_MS). */
+  adapt(lagMs) {
+    this.lagMs += LAG_EWMA * (lagMs - this.lagMs);
+    if (this.lagMs > LAG_HIGH_MS) this.minIntervalMs = COALESCE_MS;
+    else if (this.lagMs < LAG_LOW_MS) this.minIntervalMs = 0;
+  }
+
   request() {
-    if (this.running && !this.pending) {
+    if (this.running && !this.pending && this.timer === null) {
       this.pending = true;
       requestAnimationFrame(this.frame);
     }
@@ -218,6 +258,7 @@ export class FrameLoop {
 
   stop() {
     this.running = false;
+    clearTimeout(this.timer);
     this.model.onDirty = () => {};
   }
 }

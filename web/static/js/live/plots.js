@@ -21,9 +21,11 @@ function series(withLabels) {
   return [
     {},
     s("stroke (mm)", "mm", COLOURS.stroke, 2),
-    s("reference (mm)", "mm", COLOURS.ref, 1.5, [5, 4]),
-    s("MCP (deg)", "deg", COLOURS.mcp, 1.5),
-    s("PIP (deg)", "deg", COLOURS.pip, 1.5),
+    // 1 px lines take the rasteriser's hairline path (measured ~0.25 ms less per redraw of a
+    // plot than 1.5 px in software rendering); the measured stroke stays 2 px
+    s("reference (mm)", "mm", COLOURS.ref, 1, [5, 4]),
+    s("MCP (deg)", "deg", COLOURS.mcp, 1),
+    s("PIP (deg)", "deg", COLOURS.pip, 1),
     s("force (N)", "N", COLOURS.force, 1),
   ];
 }
