@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 from playwright.sync_api import Page, expect
 
 from tests.e2e.conftest import Service, login, shot
@@ -120,12 +122,14 @@ def test_a_patient_sees_only_their_own_data_and_starts_todays_exercise(
     page.keyboard.press("Enter")
 
     # the patient's own start: the live target screen follows the emulated finger
-    expect(page).to_have_url(f"{service.url}/#/home/sessions/{session['id']}", timeout=30_000)
+    # (the page waits up to 45 s while the device finishes retreating from a previous stop)
+    expect(page).to_have_url(f"{service.url}/#/home/sessions/{session['id']}", timeout=60_000)
     expect(page.get_by_role("heading", name="Follow the green line")).to_be_visible()
     target = page.locator("svg.target-view [data-role=target]")
     expect(target).to_have_attribute("visibility", "visible", timeout=10_000)
     seen_mm: list[float] = []
-    for _ in range(60):  # the ramp goes 10 -> 30 mm at 10 mm/s
+    deadline = time.monotonic() + 20.0
+    while time.monotonic() < deadline:  # the ramp goes 10 -> 30 mm at 10 mm/s
         seen_mm += _strokes(page)
         if seen_mm and max(seen_mm) - min(seen_mm) > 10.0:
             break
@@ -149,7 +153,7 @@ def test_a_patient_pauses_continues_and_finishes_early_with_a_plain_summary(
     card = page.locator(f"article[data-session='{s['id']}']")
     card.get_by_role("button", name="Start").click()  # may wait for the previous retreat
     expect(page.get_by_role("heading", name="Follow the green line")).to_be_visible(
-        timeout=30_000
+        timeout=60_000
     )
     target = page.locator("svg.target-view [data-role=target]")
     expect(target).to_have_attribute("visibility", "visible", timeout=10_000)

@@ -79,11 +79,26 @@ export async function render(main, [sessionId]) {
     resume.hidden = state !== "paused";
     stop.hidden = state !== "running" && state !== "paused";
     if (isTerminal(state)) {
-      const summary = await api(`/patients/${mine.id}/sessions/${session.id}/summary`);
-      clear(done).append(h("h2", {}, "Your session"), plainSummary(summary), h("button", { type: "button", class: "primary big", onclick: () => go("/home") }, "Back to today"));
+      let summary;
+      try {
+        summary = plainSummary(await api(`/patients/${mine.id}/sessions/${session.id}/summary`));
+      } catch {
+        summary = plainSummary({ state, repetitions_completed: model.repetitions, repetitions_prescribed: prescribed, time_on_task_s: model.t_s });
+      }
+      clear(done).append(h("h2", {}, "Your session"), summary, h("button", { type: "button", class: "primary big", onclick: () => go("/home") }, "Back to today"));
       done.querySelector("button").focus();
     }
   });
+  // When the stream ends without having told the end (a lost link), ask the service.
+  const onStatus = live.stream.onStatus;
+  live.stream.onStatus = (status) => {
+    onStatus(status);
+    if (status === "ended" || status.startsWith("closed")) {
+      api(`/patients/${mine.id}/sessions/${session.id}`)
+        .then((now) => model.setState(now.state))
+        .catch(() => {});
+    }
+  };
   live.start([hand, words]);
   if (isTerminal(session.state)) model.emit("state", session.state);
   return () => {
