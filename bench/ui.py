@@ -224,7 +224,7 @@ def run(
         time.sleep(0.1)
     skip = int(WARM_UP_S * 20)
     lat: list[float] = []
-    received = dropped = frames = 0
+    received = dropped = frames = coalesced = 0
     draw_ms = 0.0
     for page in pages:
         lat += page.evaluate("window.exohandLive.model.drawLatencies()")[skip:]
@@ -232,6 +232,7 @@ def run(
         received += int(q["samples"])
         dropped += int(q["droppedByServer"])
         frames += int(page.evaluate("window.exohandLive.loop.frames"))
+        coalesced += int(page.evaluate("window.exohandLive.loop.coalescedFrames"))
         draw_ms += float(page.evaluate("window.exohandLive.loop.drawMs"))
     for ctx in contexts:
         ctx.close()
@@ -264,6 +265,8 @@ def run(
         "received": float(received),
         "dropped": float(dropped),
         "draw_ms_per_frame": draw_ms / max(frames, 1),
+        "coalesced_share": coalesced / max(frames, 1),
+        "frames_per_s_per_viewer": frames / (viewers * (duration_s + WARM_UP_S)),
     }
 
 
@@ -316,6 +319,8 @@ def main() -> None:
              f"{med(v, 'samples'):.0f}, {med(v, 'dropped'):.0f}"),
             (f"{v} viewer(s): main-thread draw time per frame, ms",
              f"{med(v, 'draw_ms_per_frame'):.1f}"),
+            (f"{v} viewer(s): frames per s per viewer, share drawn coalesced (100 ms)",
+             f"{med(v, 'frames_per_s_per_viewer'):.1f}, {med(v, 'coalesced_share'):.2f}"),
             (f"{v} viewer(s): CPU s per viewer-minute: renderer / browser+GPU share",
              f"{med(v, 'cpu_s_per_viewer_min_renderer'):.2f} / "
              f"{med(v, 'cpu_s_per_viewer_min_browser'):.2f}"),
