@@ -247,6 +247,16 @@ class Device(ABC):
         """Mode and reference of one finger: stroke in mm (POSITION), force in N (FORCE)."""
         return self.command({finger: FingerCommand(mode, reference)})
 
+    def keepalive(self) -> None:
+        """Stamp the caller's control loop alive (once per control step). A driver with a
+        host heartbeat sends it only while these stamps are fresh, so a hung control loop
+        lets the device's watchdog trip; a device without one ignores it."""
+        return None
+
+    def release_keepalive(self) -> None:
+        """The control loop has ended (its fingers are IDLE): stop requiring its stamps."""
+        return None
+
     @abstractmethod
     def stop(self) -> Future[None]:
         """Every finger to IDLE (PWM 0; the gearbox holds the pose)."""

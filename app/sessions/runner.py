@@ -190,6 +190,7 @@ class SessionRunner:
                 self._finish(SessionState.ABORTED, f"service error: {err!r}", None,
                              priority=EventPriority.ALARM)  # fmt: skip
         finally:
+            self.device.release_keepalive()
             if self._unsubscribe is not None:
                 self._unsubscribe()
             self.program.close()
@@ -197,6 +198,7 @@ class SessionRunner:
             self.on_end(self)
 
     def _tick(self, batch: list[tuple[float, HostSample]]) -> None:
+        self.device.keepalive()  # the board's heartbeat needs a living control path
         for wall, sample in batch:
             self._record(wall, sample)
         obs = self._last_obs

@@ -5,15 +5,24 @@ real board (``/dev/ttyACM0``), a pseudo-terminal path or ``socket://host:port`` 
 emulator process, or ``sim://NAME`` for the in-process simulated-time emulator. The code path
 after the open is the same for all of them.
 
-Two background threads own the link:
+Three background threads own the link:
 
 * the *reader* opens the port, shakes hands (HELLO / HELLO_ACK), reads and decodes frames,
-  estimates poses, feeds callbacks and buffers, sends heartbeats, retransmits unacknowledged
-  requests, detects link loss (a read error, or no valid frame for ``link_timeout_s``),
-  reports LINK_LOST, and reopens the port until the board answers again, then re-sends every
-  acknowledged configuration;
+  estimates poses, feeds callbacks and buffers, retransmits unacknowledged requests, detects
+  link loss (a read error, or no valid frame for ``link_timeout_s``), reports LINK_LOST, and
+  reopens the port until the board answers again, then re-sends every acknowledged
+  configuration;
 * the *writer* takes encoded frames from a queue and writes them, so a slow port never blocks
-  the caller.
+  the caller;
+* the *heartbeat* thread sends HEARTBEAT every ``heartbeat_period_s`` (0.05 s, the host
+  period of `sec:board`) on its own schedule, so a reader that wakes late (a loaded machine,
+  a slow callback) does not starve the board's 0.25 s watchdog. It sends only while the
+  control path is alive: the reader looped within ``alive_timeout_s`` and, once a control
+  loop has called :meth:`SerialDevice.keepalive`, that loop stamped itself within
+  ``alive_timeout_s`` too. A hung reader or control loop therefore stops the heartbeats and
+  the board's watchdog trips at most ``alive_timeout_s + heartbeat_period_s + 0.25 s`` after
+  the last sign of life; a killed process or a cut link stops them at once. Over ``sim://``
+  (simulated clock, inline writes) the reader sends the heartbeats, with the same gate.
 
 The caller's thread only validates, encodes and enqueues (``docs/protocol.md``, "Host driver").
 """
@@ -108,7 +117,9 @@ class SerialDevice(Device):
 
     Timing parameters are in seconds of the driver's clock (wall time, or simulated time over
     ``sim://``). Defaults suit the 20 Hz telemetry of the board: the link is declared lost
-    after 10 silent telemetry periods, well inside the board's heartbeat watchdog.
+    after 10 silent telemetry periods; heartbeats go out at the 20 Hz host period while the
+    reader (and the control loop, see :meth:`keepalive`) showed life within
+    ``alive_timeout_s`` (10 host periods).
     """
 
     def __init__(
@@ -116,7 +127,8 @@ class SerialDevice(Device):
         port: str,
         *,
         baudrate: int = 115200,
-        heartbeat_period_s: float = 0.1,
+        heartbeat_period_s: float = 0.05,
+        alive_timeout_s: float = 0.5,
         link_timeout_s: float = 0.5,
         ack_timeout_s: float = 0.25,
         retries: int = 3,
@@ -126,7 +138,12 @@ class SerialDevice(Device):
     ) -> None:
         self.port_name = port
         self._baudrate = baudrate
+        if not 0.0 < heartbeat_period_s < 0.25:
+            raise ValueError("heartbeat_period_s must be inside the board's 0.25 s watchdog")
+        if alive_timeout_s <= 0.0:
+            raise ValueError("alive_timeout_s must be positive")
         self._heartbeat_period = heartbeat_period_s
+        self._alive_timeout = alive_timeout_s
         self._link_timeout = link_timeout_s
         self._ack_timeout = ack_timeout_s
         self._retries = retries
@@ -140,6 +157,10 @@ class SerialDevice(Device):
         self._rx_seq = SequenceTracker()
         self._tx_seq = itertools.count()
         self._outbox: queue.Queue[bytes | None] = queue.Queue()
+        self._tx_lock = threading.Lock()  # SEQ order on the wire; taken after _lock
+        self._unwritten = 0  # frames numbered and queued, not yet written (under _tx_lock)
+        self._tx_count_lock = threading.Lock()
+        self._frames_tx = 0
         self._lock = threading.RLock()  # state below
         self._pending: dict[int, _Request] = {}
         self._configs: dict[int, FingerConfig] = {}
@@ -151,6 +172,10 @@ class SerialDevice(Device):
         self._opened_at = 0.0
         self._last_rx = 0.0
         self._last_heartbeat = 0.0
+        self._reader_alive = 0.0  # driver clock of the reader's last loop
+        self._control_alive: float | None = None  # last keepalive(); None: no control loop
+        self.heartbeats_sent = 0
+        self.heartbeats_withheld = 0  # periods without a heartbeat: the control path was stale
         self._write_error: str | None = None
         self._inline_writes = False
         self._stats = LinkStats()
@@ -179,6 +204,10 @@ class SerialDevice(Device):
             threading.Thread(target=self._reader, name="exohand-reader", daemon=True),
             threading.Thread(target=self._writer, name="exohand-writer", daemon=True),
         ]
+        if not self._inline_writes:
+            self._threads.append(
+                threading.Thread(target=self._heartbeater, name="exohand-heartbeat", daemon=True)
+            )
         for t in self._threads:
             t.start()
         if not self._up.wait(timeout_s):
@@ -228,6 +257,7 @@ class SerialDevice(Device):
     def stats(self) -> LinkStats:
         with self._lock:
             s = LinkStats(**vars(self._stats))
+        s.frames_tx = self._frames_tx
         d = self._decoder.stats
         s.crc_errors, s.bad_headers = d.crc_errors, d.bad_headers
         s.discarded_bytes = d.discarded_bytes
@@ -384,6 +414,18 @@ class SerialDevice(Device):
     def latest(self) -> HostSample | None:
         return self._latest
 
+    def keepalive(self) -> None:
+        """Stamp the control loop alive (call it every control step, e.g. per telemetry
+        batch). From the first call on, heartbeats go out only while the last stamp is at
+        most ``alive_timeout_s`` old, so a control loop that hangs or dies lets the board's
+        watchdog stop the driven fingers. :meth:`release_keepalive` ends that."""
+        self._control_alive = self._clock.now()
+
+    def release_keepalive(self) -> None:
+        """The control loop has ended (its fingers are IDLE): heartbeats depend on the reader
+        alone again, as before the first :meth:`keepalive`."""
+        self._control_alive = None
+
     def now(self) -> float:
         return self._clock.now()
 
@@ -420,21 +462,29 @@ class SerialDevice(Device):
 
     def _transmit(self, req: _Request) -> None:
         """Encode ``req`` with a fresh SEQ, register it and send it."""
-        with self._lock:
+        with self._lock, self._tx_lock:
             seq = next(self._tx_seq) & 0xFFFF
             req.seqs.append(seq)
             req.deadline = self._clock.now() + self._ack_timeout
             self._pending[seq] = req
-        self._put(encode_message(req.msg, seq))
+            frame = encode_message(req.msg, seq)
+            if not self._inline_writes:
+                self._enqueue(frame)
+                return
+        self._write(frame)
 
     def _send(self, msg: Message) -> None:
-        self._put(encode_message(msg, next(self._tx_seq) & 0xFFFF))
+        with self._tx_lock:
+            frame = encode_message(msg, next(self._tx_seq) & 0xFFFF)
+            if not self._inline_writes:
+                self._enqueue(frame)
+                return
+        self._write(frame)
 
-    def _put(self, frame: bytes) -> None:
-        if self._inline_writes:
-            self._write(frame)
-        else:
-            self._outbox.put(frame)
+    def _enqueue(self, frame: bytes) -> None:
+        """Queue a numbered frame for the writer (caller holds ``_tx_lock``)."""
+        self._unwritten += 1
+        self._outbox.put(frame)
 
     # ------------------------------------------------------------------ port handling
 
@@ -478,6 +528,43 @@ class SerialDevice(Device):
             if frame is None or self._stop.is_set():
                 return
             self._write(frame)
+            with self._tx_lock:
+                self._unwritten -= 1
+
+    # ------------------------------------------------------------------ heartbeat thread
+
+    def _heartbeater(self) -> None:
+        """HEARTBEAT every period while the control path is alive (module doc). Written by
+        this thread itself when nothing is queued (one thread wake, not two), else queued
+        behind the frames numbered before it, so SEQ stays in order on the wire."""
+        while not self._stop.wait(self._heartbeat_period):
+            now = self._clock.now()
+            if not self._heartbeat_due(now, self._heartbeat_period * 0.5):
+                continue
+            with self._tx_lock:
+                frame = encode_message(Heartbeat(), next(self._tx_seq) & 0xFFFF)
+                if self._unwritten:
+                    self._enqueue(frame)
+                else:
+                    self._write(frame)
+
+    def _heartbeat_due(self, now: float, min_gap_s: float) -> bool:
+        """Whether a heartbeat goes out now: the link is up, the last one is ``min_gap_s``
+        old, and the reader and the control loop (once it stamped) were alive within
+        ``alive_timeout_s``. Counts what it decides."""
+        if self._state is not LinkState.CONNECTED or self._handshaking or self._port is None:
+            return False
+        if now - self._last_heartbeat < min_gap_s:
+            return False
+        control = self._control_alive
+        if now - self._reader_alive > self._alive_timeout or (
+            control is not None and now - control > self._alive_timeout
+        ):
+            self.heartbeats_withheld += 1
+            return False
+        self._last_heartbeat = now
+        self.heartbeats_sent += 1
+        return True
 
     def _write(self, frame: bytes) -> None:
         with self._port_lock:
@@ -489,8 +576,8 @@ class SerialDevice(Device):
             except (serial.SerialException, OSError) as err:
                 self._write_error = f"write failed: {err}"
                 return
-        with self._lock:
-            self._stats.frames_tx += 1
+        with self._tx_count_lock:  # not _lock: the heartbeat thread writes under _tx_lock
+            self._frames_tx += 1
 
     # ------------------------------------------------------------------ reader thread
 
@@ -510,6 +597,7 @@ class SerialDevice(Device):
                 self._link_lost(f"read failed: {err}")
                 continue
             now = self._clock.now()
+            self._reader_alive = now
             if data:
                 for frame in self._decoder.feed(data):
                     self._on_frame(frame, now)
@@ -563,6 +651,7 @@ class SerialDevice(Device):
             watchdog_s=msg.watchdog_ms * 1e-3,
         )
         self._last_heartbeat = now
+        self._reader_alive = now
         reconnect = self._state is LinkState.LOST
         with self._lock:
             if reconnect:
@@ -687,9 +776,8 @@ class SerialDevice(Device):
         if now - self._last_rx > self._link_timeout:
             self._link_lost(f"no valid frame for {now - self._last_rx:.3f} s")
             return
-        if now - self._last_heartbeat >= self._heartbeat_period:
-            self._last_heartbeat = now
-            self._send(Heartbeat())
+        if self._inline_writes and self._heartbeat_due(now, self._heartbeat_period):
+            self._send(Heartbeat())  # sim://: simulated clock, no heartbeat thread
         self._retransmit(now)
 
     def _retransmit(self, now: float) -> None:

@@ -80,8 +80,8 @@ def test_unencodable_values_are_refused_before_sending(sim):
         dev.set_mode(0, Mode.POSITION, 1e6)
     with pytest.raises(DeviceConfigError, match="finger index 3"):
         dev.set_mode(3, Mode.IDLE)
-    # Only heartbeats (one per 0.1 s of the driver's clock) went out meanwhile.
-    assert dev.stats.frames_tx - sent <= (dev.now() - t0) / 0.1 + 2
+    # Only heartbeats (one per 0.05 s of the driver's clock) went out meanwhile.
+    assert dev.stats.frames_tx - sent <= (dev.now() - t0) / 0.05 + 2
     assert not endpoint.link.twin.configured(0)
 
 
