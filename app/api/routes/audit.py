@@ -8,8 +8,9 @@ from fastapi import APIRouter, Query
 from sqlalchemy import select
 from sqlalchemy.orm import selectinload
 
+from app.api.crud import list_page
 from app.api.deps import AdminCaller, Db
-from app.api.pagination import Page, Paging, fetch_page
+from app.api.pagination import Page, Paging
 from app.auth.audit import concerning_patient
 from app.db.enums import AuditAction
 from app.db.models import AuditEvent
@@ -40,6 +41,4 @@ def list_audit_events(
         stmt = stmt.where(AuditEvent.actor_user_id == actor_user_id)
     if action is not None:
         stmt = stmt.where(AuditEvent.action == action)
-    rows, total = fetch_page(db, stmt, page)
-    items = [AuditEventOut.model_validate(e) for e in rows]
-    return Page(items=items, total=total, limit=page.limit, offset=page.offset)
+    return list_page(db, stmt, page, AuditEventOut)

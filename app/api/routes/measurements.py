@@ -7,8 +7,9 @@ from typing import Annotated
 from fastapi import APIRouter, Path
 from sqlalchemy import select
 
-from app.api.deps import CurrentCaller, Db, ReadablePatient, TreatablePatient, owned
-from app.api.pagination import Page, Paging, fetch_page
+from app.api.crud import patient_page, read_owned
+from app.api.deps import CurrentCaller, Db, ReadablePatient, TreatablePatient
+from app.api.pagination import Page, Paging
 from app.auth import audit
 from app.db.base import utcnow
 from app.db.enums import AuditAction
@@ -29,19 +30,7 @@ def list_measurements(
         .where(FingerMeasurement.patient_id == patient.id)
         .order_by(FingerMeasurement.measured_at.desc(), FingerMeasurement.id.desc())
     )
-    rows, total = fetch_page(db, stmt, page)
-    audit.record(
-        db,
-        caller,
-        AuditAction.READ,
-        "finger_measurement",
-        None,
-        patient.id,
-        detail={"ids": [m.id for m in rows]},
-    )
-    db.commit()
-    items = [MeasurementOut.model_validate(m) for m in rows]
-    return Page(items=items, total=total, limit=page.limit, offset=page.offset)
+    return patient_page(db, caller, patient, stmt, page, MeasurementOut, "finger_measurement")
 
 
 @router.post("", response_model=MeasurementOut, status_code=201)
@@ -62,7 +51,8 @@ def create_measurement(
 def get_measurement(
     measurement_id: MeasurementId, patient: ReadablePatient, caller: CurrentCaller, db: Db
 ) -> MeasurementOut:
-    m = owned(db, FingerMeasurement, measurement_id, patient, "finger measurement")
-    audit.record(db, caller, AuditAction.READ, "finger_measurement", m.id, patient.id)
-    db.commit()
+    m = read_owned(
+        db, caller, patient, FingerMeasurement, measurement_id, "finger measurement",
+        "finger_measurement",
+    )  # fmt: skip
     return MeasurementOut.model_validate(m)

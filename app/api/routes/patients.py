@@ -7,6 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Path, Query
 from sqlalchemy import or_, select
 
+from app.api.crud import apply_changes
 from app.api.deps import (
     AdminCaller,
     CurrentCaller,
@@ -87,18 +88,10 @@ def get_patient(patient: ReadablePatient, caller: CurrentCaller, db: Db) -> Pati
 def update_patient(
     body: PatientUpdate, patient: TreatablePatient, caller: CurrentCaller, db: Db
 ) -> PatientOut:
-    changes = {k: v for k, v in body.model_dump(exclude_unset=True).items() if v is not None}
-    for field, value in changes.items():
-        setattr(patient, field, value)
-    flush(db, f"a patient with identifier {changes.get('identifier')} exists")
+    fields = apply_changes(patient, body)
+    flush(db, f"a patient with identifier {body.identifier} exists")
     audit.record(
-        db,
-        caller,
-        AuditAction.UPDATE,
-        "patient",
-        patient.id,
-        patient.id,
-        detail={"fields": sorted(changes)},
+        db, caller, AuditAction.UPDATE, "patient", patient.id, patient.id, detail={"fields": fields}
     )
     db.commit()
     return PatientOut.of(patient)

@@ -7,8 +7,9 @@ from typing import Annotated
 from fastapi import APIRouter, Path, Query
 from sqlalchemy import select
 
+from app.api.crud import patient_page, read_owned
 from app.api.deps import CurrentCaller, Db, ReadablePatient, TreatablePatient, owned
-from app.api.pagination import Page, Paging, fetch_page
+from app.api.pagination import Page, Paging
 from app.api.problems import field_error, invalid
 from app.auth import audit
 from app.db.enums import AuditAction, PrescriptionStatus
@@ -43,19 +44,7 @@ def list_prescriptions(
     )
     if status is not None:
         stmt = stmt.where(Prescription.status == status)
-    rows, total = fetch_page(db, stmt, page)
-    audit.record(
-        db,
-        caller,
-        AuditAction.READ,
-        "prescription",
-        None,
-        patient.id,
-        detail={"ids": [p.id for p in rows]},
-    )
-    db.commit()
-    items = [PrescriptionOut.model_validate(p) for p in rows]
-    return Page(items=items, total=total, limit=page.limit, offset=page.offset)
+    return patient_page(db, caller, patient, stmt, page, PrescriptionOut, "prescription")
 
 
 @router.post("/validate", response_model=ProtocolCheckOut)
@@ -118,9 +107,9 @@ def create_prescription(
 def get_prescription(
     prescription_id: PrescriptionId, patient: ReadablePatient, caller: CurrentCaller, db: Db
 ) -> PrescriptionOut:
-    rx = owned(db, Prescription, prescription_id, patient, "prescription")
-    audit.record(db, caller, AuditAction.READ, "prescription", rx.id, patient.id)
-    db.commit()
+    rx = read_owned(
+        db, caller, patient, Prescription, prescription_id, "prescription", "prescription"
+    )
     return PrescriptionOut.model_validate(rx)
 
 

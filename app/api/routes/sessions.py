@@ -12,6 +12,7 @@ import numpy as np
 from fastapi import APIRouter, Path, Query, Request
 from sqlalchemy import select
 
+from app.api.crud import page_of, patient_page, read_owned
 from app.api.deps import CurrentCaller, Db, ReadablePatient, TreatablePatient, owned
 from app.api.pagination import Page, Paging, fetch_page
 from app.api.problems import FieldError, conflict, field_error, invalid
@@ -62,19 +63,7 @@ def list_sessions(
     )
     if state is not None:
         stmt = stmt.where(TherapySession.state == state)
-    rows, total = fetch_page(db, stmt, page)
-    audit.record(
-        db,
-        caller,
-        AuditAction.READ,
-        "therapy_session",
-        None,
-        patient.id,
-        detail={"ids": [s.id for s in rows]},
-    )
-    db.commit()
-    items = [SessionOut.model_validate(s) for s in rows]
-    return Page(items=items, total=total, limit=page.limit, offset=page.offset)
+    return patient_page(db, caller, patient, stmt, page, SessionOut, "therapy_session")
 
 
 @router.post("", response_model=SessionOut, status_code=201)
@@ -145,9 +134,7 @@ def get_session(
     session_id: SessionId, patient: ReadablePatient, caller: CurrentCaller, db: Db
 ) -> SessionOut:
     """One session with its state and, once ended, its summary."""
-    s = owned(db, TherapySession, session_id, patient, "session")
-    audit.record(db, caller, AuditAction.READ, "therapy_session", s.id, patient.id)
-    db.commit()
+    s = read_owned(db, caller, patient, TherapySession, session_id, "session", "therapy_session")
     return SessionOut.model_validate(s)
 
 
@@ -163,8 +150,7 @@ def list_events(
         db, caller, AuditAction.READ, "session_event", None, patient.id, detail={"session_id": s.id}
     )
     db.commit()
-    items = [SessionEventOut.model_validate(e) for e in rows]
-    return Page(items=items, total=total, limit=page.limit, offset=page.offset)
+    return page_of(SessionEventOut, rows, total, page)
 
 
 MAX_WINDOW_S = 120.0

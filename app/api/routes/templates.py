@@ -7,9 +7,9 @@ from typing import Annotated
 from fastapi import APIRouter, Path, Response
 from sqlalchemy import select
 
+from app.api.crud import get_or_404, list_page
 from app.api.deps import Db, StaffCaller, flush
-from app.api.pagination import Page, Paging, fetch_page
-from app.api.problems import not_found
+from app.api.pagination import Page, Paging
 from app.auth import audit
 from app.db.enums import AuditAction
 from app.db.models import ProtocolTemplate
@@ -20,17 +20,13 @@ TemplateId = Annotated[int, Path(ge=1)]
 
 
 def _template(db: Db, template_id: int) -> ProtocolTemplate:
-    tpl = db.get(ProtocolTemplate, template_id)
-    if tpl is None:
-        raise not_found("protocol template", template_id)
-    return tpl
+    return get_or_404(db, ProtocolTemplate, template_id, "protocol template")
 
 
 @router.get("", response_model=Page[TemplateOut])
 def list_templates(caller: StaffCaller, db: Db, page: Paging) -> Page[TemplateOut]:
-    rows, total = fetch_page(db, select(ProtocolTemplate).order_by(ProtocolTemplate.name), page)
-    items = [TemplateOut.model_validate(t) for t in rows]
-    return Page(items=items, total=total, limit=page.limit, offset=page.offset)
+    stmt = select(ProtocolTemplate).order_by(ProtocolTemplate.name)
+    return list_page(db, stmt, page, TemplateOut)
 
 
 @router.post("", response_model=TemplateOut, status_code=201)

@@ -7,9 +7,9 @@ from typing import Annotated
 from fastapi import APIRouter, Path, Query
 from sqlalchemy import select
 
+from app.api.crud import get_or_404, page_of
 from app.api.deps import AdminCaller, Db, Hasher, flush
 from app.api.pagination import Page, Paging, fetch_page
-from app.api.problems import not_found
 from app.auth import audit
 from app.db.base import utcnow
 from app.db.enums import AuditAction, Role
@@ -31,8 +31,7 @@ def list_users(
     rows, total = fetch_page(db, stmt, page)
     audit.record_reads(db, caller, "user", [(u.id, None) for u in rows])
     db.commit()
-    items = [UserOut.model_validate(u) for u in rows]
-    return Page(items=items, total=total, limit=page.limit, offset=page.offset)
+    return page_of(UserOut, rows, total, page)
 
 
 @router.post("", response_model=UserOut, status_code=201)
@@ -51,17 +50,10 @@ def create_user(body: UserCreate, caller: AdminCaller, db: Db, hasher: Hasher) -
     return UserOut.model_validate(user)
 
 
-def _user(db: Db, user_id: int) -> User:
-    user = db.get(User, user_id)
-    if user is None:
-        raise not_found("user", user_id)
-    return user
-
-
 @router.get("/{user_id}", response_model=UserOut)
 def get_user(user_id: UserId, caller: AdminCaller, db: Db) -> UserOut:
     """One account (reads of accounts are audited: they hold personal data)."""
-    user = _user(db, user_id)
+    user = get_or_404(db, User, user_id, "user")
     audit.record(db, caller, AuditAction.READ, "user", user.id)
     db.commit()
     return UserOut.model_validate(user)
@@ -72,7 +64,7 @@ def update_user(
     user_id: UserId, body: UserUpdate, caller: AdminCaller, db: Db, hasher: Hasher
 ) -> UserOut:
     """Rename, change role, (de)activate or reset the password; deactivation revokes tokens."""
-    user = _user(db, user_id)
+    user = get_or_404(db, User, user_id, "user")
     changes = body.model_dump(exclude_unset=True)
     for field in ("full_name", "role", "is_active"):
         if field in changes and changes[field] is not None:
