@@ -15,6 +15,15 @@ opened here, after the device is configured and before the session is committed 
 source whose channels or rate do not match the patient's EMG calibration refuses the start
 with a 503 problem naming the source and the error type (``errors[0].type`` is
 ``emg.<ErrorClass>``); the fingers are set IDLE and the session stays scheduled.
+
+The load cells of the session's fingers are tared here too (``Device.tare``, docs/safety.md
+"Load-cell tare"), after the configuration and before the session is committed running: a
+refused tare (a finger not at rest, a reading spreading or an offset beyond the board's
+bound, a latched fault) is a 409 problem ``tare-refused`` whose ``errors[0]`` names the
+finger (``device.load_cell.<finger>``, type ``device.tare``) and the reason; a board that
+does not answer during the tare is a 503 ``device-unavailable``. Either way the fingers are
+set IDLE, the device is released and the session stays scheduled, so a start after the
+cause is fixed (the hand at rest, the strap loosened) runs it.
 """
 
 from __future__ import annotations
@@ -64,7 +73,7 @@ from device.emg.errors import CalibrationError, EmgError, EmgSourceError
 from device.emg.stream import EmgChunk, EmgSource
 from device.geometry import load_finger
 from device.interface import Device as DeviceApi
-from device.interface import DeviceError
+from device.interface import DeviceError, TareError
 
 ACK_TIMEOUT_S = 3.0
 REQUEST_TIMEOUT_S = 10.0
@@ -79,6 +88,17 @@ RATE_TOLERANCE = 0.02  # a source's nominal rate may differ this much from the c
 
 def unavailable(detail: str) -> ProblemError:
     return ProblemError(503, "Service Unavailable", detail, slug="device-unavailable")
+
+
+def tare_refused(err: TareError, channels: dict[Finger, int]) -> ProblemError:
+    """The load-cell tare before the session refused ``err.finger`` (a board channel)."""
+    names = {ch: f.value for f, ch in channels.items()}
+    where = "board" if err.finger is None else names.get(err.finger, f"channel {err.finger}")
+    return ProblemError(
+        409, "Conflict", f"the load-cell tare before the session was refused on the {where}: "
+        f"{err.reason}; bring the hand to rest and start again", slug="tare-refused",
+        errors=[field_error(("device", "load_cell", where), err.reason, "device.tare")],
+    )  # fmt: skip
 
 
 def emg_unavailable(spec: str, err: EmgError) -> ProblemError:
@@ -340,6 +360,7 @@ class SessionManager:
         try:
             program, source = self._program(db, s, protocol, plans, conn.device)
             channels = self._configure(conn, program, plans)
+            self._tare(conn, channels)
             if source is not None:
                 try:
                     source.open()
@@ -397,6 +418,17 @@ class SessionManager:
                 "its safe limits and start again"
             )
         return channels
+
+    @staticmethod
+    def _tare(conn: Connection, channels: dict[Finger, int]) -> None:
+        """Zero the load cells of the session's fingers at rest (module doc); refusals are
+        problems, the fingers are left IDLE by the tare itself."""
+        try:
+            conn.device.tare(sorted(channels.values()))
+        except TareError as err:
+            raise tare_refused(err, channels) from err
+        except DeviceError as err:
+            raise unavailable(f"the device did not complete the load-cell tare: {err}") from err
 
     def _launch(
         self,

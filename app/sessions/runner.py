@@ -43,7 +43,7 @@ from app.sessions.persistence import SessionRecorder as Recorder
 from app.sessions.programs import Observation, Program, Step
 from app.sessions.states import TERMINAL, TransitionError, check_transition
 from device.contract import FaultCode, FingerCommand, Mode
-from device.interface import Device, DeviceError, DeviceFault, HostSample, LinkLostError, NackError
+from device.interface import Device, DeviceFault, HostSample, LinkLostError, NackError
 
 log = logging.getLogger(__name__)
 
@@ -161,11 +161,6 @@ class SessionRunner:
 
     def _run(self) -> None:
         try:
-            try:  # zero the load cells at rest before any exercise (docs/safety.md)
-                self.device.tare(sorted(self.channels.values()))
-            except DeviceError as err:
-                self._finish(SessionState.ABORTED, f"load-cell tare failed: {err}", None,
-                             priority=EventPriority.ALARM)  # fmt: skip
             while self.state not in TERMINAL:
                 try:
                     first = self._samples.get(timeout=self.link_silence_s)
