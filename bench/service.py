@@ -18,6 +18,13 @@
   CPU used in the window by the service process, by the board processes and by the viewers
   is reported next to the latencies: the boards stand in for hardware that, in a clinic,
   takes nothing from the service machine, yet here they share its cores.
+* ``max_sessions_sim_boards``: the same ladder, same prescription, viewers and criterion, in
+  the same run, on in-process ``sim://`` boards (``sim://NAME?rate=1``: the DSP twin in
+  simulated time paced to real time inside the service process, cheap: no 1 kHz wall-clock
+  loop, no process of its own) with no board process running: the capacity of the service
+  itself. The CPU share of one core each board process used in the first ladder's windows
+  (``board_process_cpu_share``, and its RSS) is printed next to it: on the 2-core
+  development machine 20 co-hosted board processes alone would take more than both cores.
 * ``api_p99_ms``: open-loop load of 100 requests/s from 16 client threads (half the
   patient list of 50 patients, which audits one read per patient, half one ended session's
   summary), each request authenticated and audited, no session running (measured first,
@@ -44,6 +51,7 @@ import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 BENCH_DIR = Path(__file__).resolve().parent
 sys.path[:] = (
@@ -213,6 +221,7 @@ class Clinic:
     def __init__(self, svc: Service, boards: Boards) -> None:
         self.svc = svc
         self.boards = boards
+        self._serial = 0
         self.token = svc.token("therapist")
         h = {"Authorization": f"Bearer {self.token}"}
         self.http = httpx.Client(base_url=svc.base, headers=h, timeout=60.0)
@@ -239,22 +248,33 @@ class Clinic:
             ),
             201,
         )["id"]
-        self.devices: list[int] = []
+        self.devices: dict[str, list[int]] = {"process": [], "sim": []}
 
-    def ensure_devices(self, n: int) -> None:
-        """``n`` boards served and registered as devices (their socket:// endpoints)."""
-        self.boards.ensure(n)
-        for k in range(len(self.devices), n):
-            self.devices.append(check(self.admin.post("/devices", json={
-                "serial": f"BENCH-{k}", "fingers_fitted": list(FINGERS),
-                "connection_url": self.boards.endpoints[k]}), 201)["id"])  # fmt: skip
+    def ensure_devices(self, n: int, kind: str = "process") -> None:
+        """``n`` boards registered as devices: board processes served (their socket://
+        endpoints), or in-process ``sim://`` twins paced to real time (``kind="sim"``)."""
+        if kind == "process":
+            self.boards.ensure(n)
+        devices = self.devices[kind]
+        for k in range(len(devices), n):
+            url = self.boards.endpoints[k] if kind == "process" else f"sim://bench-{k}?rate=1"
+            self._serial += 1
+            devices.append(check(self.admin.post("/devices", json={
+                "serial": f"BENCH-{self._serial}", "fingers_fitted": list(FINGERS),
+                "connection_url": url}), 201)["id"])  # fmt: skip
 
-    def start_sessions(self, n: int) -> list[int]:
-        self.ensure_devices(n)
+    def new_boards(self) -> None:
+        """Stop every board process; the next process sessions get fresh boards."""
+        self.boards.close()
+        self.boards = Boards()
+        self.devices["process"] = []
+
+    def start_sessions(self, n: int, kind: str = "process") -> list[int]:
+        self.ensure_devices(n, kind)
         ids = [
             check(self.http.post(f"/patients/{self.pid}/sessions",
                                  json={"prescription_id": self.rx, "device_id": d}), 201)["id"]
-            for d in self.devices[:n]
+            for d in self.devices[kind][:n]
         ]  # fmt: skip
         with ThreadPoolExecutor(8) as pool:
             list(pool.map(lambda sid: check(self.http.post(
@@ -318,9 +338,11 @@ def passed(latencies: list[float], expected: float) -> bool:
     )
 
 
-def measure_sessions(clinic: Clinic, n: int, window_s: float, next_n: int) -> dict[str, float]:
+def measure_sessions(
+    clinic: Clinic, n: int, window_s: float, next_n: int, kind: str = "process"
+) -> dict[str, Any]:
     """One step of the ladder; the boards of the next step start once the window is over."""
-    ids = clinic.start_sessions(n)
+    ids = clinic.start_sessions(n, kind)
     latencies: list[float] = []
     drops: list[int] = []
     until = time.time() + window_s + WARM_UP_S
@@ -331,6 +353,7 @@ def measure_sessions(clinic: Clinic, n: int, window_s: float, next_n: int) -> di
             await asyncio.sleep(WARM_UP_S)
             t, svc, boards, me = (time.monotonic(), cpu_s(clinic.svc.proc.pid),
                                   clinic.boards.cpu_s(), time.process_time())  # fmt: skip
+            cpu["board_processes"] = len(clinic.boards.procs)
             await asyncio.sleep(max(0.0, until - time.time()))
             wall = time.monotonic() - t
             cpu.update(service=(cpu_s(clinic.svc.proc.pid) - svc) / wall,
@@ -348,7 +371,7 @@ def measure_sessions(clinic: Clinic, n: int, window_s: float, next_n: int) -> di
     early = [f"{sid}: {s['state']} ({s['abort_reason']})" for sid, s in ended.items()
              if s["state"] != "running"]  # fmt: skip
     expected = 2 * n * 20.0 * window_s
-    if passed(latencies, expected):
+    if passed(latencies, expected) and kind == "process":
         clinic.boards.spawn(next_n)
     clinic.end_sessions(ids)
     return {
@@ -357,7 +380,39 @@ def measure_sessions(clinic: Clinic, n: int, window_s: float, next_n: int) -> di
         "max_ms": max(latencies) if latencies else math.nan, "dropped": float(sum(drops)),
         "service_cpu": cpu["service"], "boards_cpu": cpu["boards"],
         "viewers_cpu": cpu["viewers"], "load": cpu["load"], "ended_early": early,
+        "board_processes": cpu["board_processes"],
     }  # fmt: skip
+
+
+def run_ladder(clinic: Clinic, ladder: list[int], window_s: float, kind: str) -> tuple[
+        int, list[dict[str, Any]]]:  # fmt: skip
+    """Steps of ``ladder`` until the first failing one; (largest passing N, the rows)."""
+    rows: list[dict[str, Any]] = []
+    best = 0
+    for k, n in enumerate(ladder):
+        r = measure_sessions(clinic, n, window_s, ladder[min(k + 1, len(ladder) - 1)], kind)
+        rows.append(r)
+        if not passed_row(r):
+            break
+        best = n
+    return best, rows
+
+
+def passed_row(r: dict[str, Any]) -> bool:
+    return bool(r["p99_ms"] < LATENCY_TARGET_MS and r["messages"] >= MIN_DELIVERED * r["expected"])
+
+
+def print_ladder(title: str, rows: list[dict[str, Any]]) -> None:
+    print(title)
+    print(f"{'N':>4} {'msgs':>7} {'expected':>9} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} "
+          f"{'dropped':>8} {'svc CPU':>8} {'boards CPU':>10} {'viewers':>8} {'load':>5}")
+    for r in rows:
+        print(f"{r['n']:>4} {r['messages']:>7} {r['expected']:>9.0f} {r['p50_ms']:>8.1f} "
+              f"{r['p99_ms']:>8.1f} {r['max_ms']:>8.1f} {r['dropped']:>8.0f} "
+              f"{100 * r['service_cpu']:>7.0f}% {100 * r['boards_cpu']:>9.0f}% "
+              f"{100 * r['viewers_cpu']:>7.0f}% {r['load']:>5.1f}")  # fmt: skip
+        for line in r["ended_early"]:
+            print(f"     session ended during the window: {line}")
 
 
 # --- API latency ------------------------------------------------------------------------------
@@ -482,8 +537,9 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="short windows, fewer steps (< 60 s)")
     ap.add_argument("--only", choices=["api"], help="only the API latency (api_* keys)")
     args = ap.parse_args()
-    ladder = [2, 5] if args.quick else [2, 4, 6, 8, 10, 12, 15, 20, 25, 30, 40]
-    window_s = 3.0 if args.quick else 10.0
+    ladder = [1, 2] if args.quick else [1, 2, 4, 6, 8, 10, 12, 15, 20, 25, 30, 40]
+    sim_ladder = [2, 4] if args.quick else [2, 4, 6, 8, 10, 12, 15, 20, 25, 30, 40]
+    window_s = 2.0 if args.quick else 10.0
     api_s = 3.0 if args.quick else 10.0
     boards = Boards()
     if args.only == "api":
@@ -520,34 +576,29 @@ def main() -> None:
             clinic = Clinic(svc, boards)
             ended = clinic.ended_session()
             api = measure_api(clinic, ended, 100.0, api_s)
-            rows = []
-            best = 0
-            for k, n in enumerate(ladder):
-                r = measure_sessions(clinic, n, window_s, ladder[min(k + 1, len(ladder) - 1)])
-                rows.append(r)
-                if not (
-                    r["p99_ms"] < LATENCY_TARGET_MS
-                    and r["messages"] >= MIN_DELIVERED * r["expected"]
-                ):
-                    break  # fmt: skip
-                best = n
-            board_rss = boards.rss_mb() / max(1, len(boards.endpoints))
+            clinic.new_boards()  # the API's board stops: the process ladder gets fresh ones
+            clinic.boards.spawn(ladder[0])
+            best, rows = run_ladder(clinic, ladder, window_s, "process")
+            board_rss = clinic.boards.rss_mb() / max(1, len(clinic.boards.endpoints))
+            clinic.new_boards()  # no board process during the sim:// ladder
+            best_sim, sim_rows = run_ladder(clinic, sim_ladder, window_s, "sim")
         finally:
             svc.close()
+            clinic.boards.close()
             boards.close()
-    print("concurrent 4-finger sessions, 2 viewers each; each board an exohand emulator "
-          "process reached over socket://")  # fmt: skip
-    print(f"{'N':>4} {'msgs':>7} {'expected':>9} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} "
-          f"{'dropped':>8} {'svc CPU':>8} {'boards CPU':>10} {'viewers':>8} {'load':>5}")
-    for r in rows:
-        print(f"{r['n']:>4} {r['messages']:>7} {r['expected']:>9.0f} {r['p50_ms']:>8.1f} "
-              f"{r['p99_ms']:>8.1f} {r['max_ms']:>8.1f} {r['dropped']:>8.0f} "
-              f"{100 * r['service_cpu']:>7.0f}% {100 * r['boards_cpu']:>9.0f}% "
-              f"{100 * r['viewers_cpu']:>7.0f}% {r['load']:>5.1f}")  # fmt: skip
-        for line in r["ended_early"]:
-            print(f"     session ended during the window: {line}")
+    per_board = [r["boards_cpu"] / r["board_processes"] for r in rows if r["board_processes"]]
+    board_cpu = float(np.median(per_board)) if per_board else math.nan
+    print_ladder("concurrent 4-finger sessions, 2 viewers each; each board an exohand emulator "
+                 "process reached over socket://", rows)  # fmt: skip
+    print_ladder("the same on in-process sim:// boards (paced to real time), no board process",
+                 sim_rows)  # fmt: skip
     print_table([
-        ("CPU: share of one core in the window", f"boards {board_rss:.0f} MB RSS each"),
+        ("max sessions: board processes / sim:// boards", f"{best} / {best_sim}"),
+        ("one board process", f"{100 * board_cpu:.0f} % of a core (median over the windows), "
+                              f"{board_rss:.0f} MB RSS; {os.cpu_count()} CPUs hold "
+                              f"{os.cpu_count() / board_cpu if board_cpu > 0 else math.nan:.0f}"
+                              " boards and nothing else"),
+        ("CPU: share of one core in the window", "columns svc / boards / viewers above"),
         ("load average (1 min) at the end", f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"),
         ("one request at a time p50", f"list {api['list_serial_p50']:.1f} ms, "
                                       f"summary {api['summary_serial_p50']:.1f} ms"),
@@ -575,6 +626,14 @@ def main() -> None:
                                for r in rows},  # fmt: skip
         "sessions_service_cpu": {str(r["n"]): round(r["service_cpu"], 2) for r in rows},
         "sessions_boards_cpu": {str(r["n"]): round(r["boards_cpu"], 2) for r in rows},
+        "board_process_cpu_share": round(board_cpu, 3),
+        "board_process_rss_mb": round(board_rss, 1),
+        "max_sessions_sim_boards": best_sim,
+        "sessions_sim_p99_ms": {str(r["n"]): round(r["p99_ms"], 1) for r in sim_rows},
+        "sessions_sim_delivered": {str(r["n"]): round(r["messages"] / r["expected"], 3)
+                                   for r in sim_rows},  # fmt: skip
+        "sessions_sim_service_cpu": {str(r["n"]): round(r["service_cpu"], 2) for r in sim_rows},
+        "load_average_1min": round(os.getloadavg()[0], 1),
         "quick": args.quick,
     })  # fmt: skip
 
