@@ -26,9 +26,10 @@
   (``board_process_cpu_share``, and its RSS) is printed next to it: on the 2-core
   development machine 20 co-hosted board processes alone would take more than both cores.
 * ``api_p99_ms``: open-loop load of 100 requests/s from 16 client threads (half the
-  patient list of 50 patients, which audits one read per patient, half one ended session's
-  summary), each request authenticated and audited, no session running (measured first,
-  before the boards of the ladder exist; one board is up); the larger of the two endpoints' p99.
+  patient list of 50 patients, audited as one entry linking the 50 patients shown, half
+  one ended session's summary), each request authenticated and audited, no session
+  running (measured first, before the boards of the ladder exist; one board is up); the
+  larger of the two endpoints' p99.
 * ``session_30min_bytes``: one 30-minute 4-finger session at 20 Hz (36 000 samples)
   written through the session recorder (0.5 s chunks, one transaction each) into a fresh
   SQLite database; the database file's growth (payload, rows, index). Write throughput in
