@@ -2,7 +2,9 @@
 
 * admin: manages users, devices and assignments; sees every patient.
 * therapist: sees and treats only the patients assigned to them; reads devices.
-* patient: reads only their own patient record and what hangs off it; changes nothing.
+* patient: reads only their own patient record and what hangs off it; changes no clinical
+  data, but controls (start, pause, resume, stop, e-stop) sessions of their own
+  prescriptions on the scheduled device (``app/api/routes/live.py``).
 """
 
 from __future__ import annotations
