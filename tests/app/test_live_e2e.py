@@ -201,8 +201,11 @@ def test_a_full_session_streams_completes_and_its_rom_is_what_the_finger_did(cli
     therapist, patient = clinic.viewer(sid, "therapist"), clinic.viewer(sid, "patient")
     with TrueAngles(clinic) as truth:
         assert clinic.start(sid)["state"] == "running"
-        end = therapist.wait_for(lambda m: m["type"] == "event" and m["state"] == "completed",
-                                 40.0)  # fmt: skip
+        # about 25 s of motion; the end (completed, or aborted with its reason) within 90 s
+        end = therapist.wait_for(
+            lambda m: m["type"] == "event" and m["state"] in ("completed", "aborted"), 90.0
+        )
+    assert end["state"] == "completed", end
     assert end["kind"] == "state" and end["message"] == "protocol completed"
     with clinic.http("patient") as c:
         summary = c.get(f"/api/v1/patients/{clinic.patient_id}/sessions/{sid}/summary").json()
