@@ -7,21 +7,11 @@ from __future__ import annotations
 
 import hashlib
 
-from playwright.sync_api import Page, expect
+from playwright.sync_api import Page
 
-from tests.e2e.conftest import Service, login, wait_js
+from tests.e2e.conftest import Service, wait_js
+from tests.e2e.live_page import open_live
 
-FOUR = {
-    "kind": "passive",
-    "repetitions": 10,
-    "sets": 1,
-    "rest_between_sets_s": 0,
-    "fingers": {
-        f: {"trajectory": "ramp", "from_stroke_mm": 10, "to_stroke_mm": 40, "speed_mm_s": 10,
-            "hold_s": 1}
-        for f in ("index", "middle", "ring", "little")
-    },
-}  # fmt: skip
 # `count` messages shaped like the runner's, one every 50 ms (20 Hz), stamped as if they had
 # left the driver `lagS` seconds before they reached the page.
 FEED = """async ([from, count, lagS]) => {
@@ -47,21 +37,6 @@ LOOP = """(() => { const l = window.exohandLive.loop, m = window.exohandLive.mod
           samples: m.samples}; })()"""
 
 
-def open_live(page: Page, service: Service) -> None:
-    staff = service.token("therapist@exohand.local")
-    rx = service.api(
-        "POST", "/patients/1/prescriptions", staff, json={"name": "frames", "protocol": FOUR}
-    ).json()
-    s = service.api(
-        "POST", "/patients/1/sessions", staff, json={"prescription_id": rx["id"]}
-    ).json()
-    login(page, service, "therapist")
-    expect(page.get_by_role("link", name="DEMO-001")).to_be_visible()
-    page.goto(f"{service.url}/#/patients/1/sessions/{s['id']}")
-    expect(page.locator(".finger-plot")).to_have_count(4)
-    wait_js(page, "window.exohandLive && window.exohandLive.loop !== null")
-
-
 def canvas_hash(page: Page, finger: str) -> str:
     url = page.evaluate(
         f"document.querySelector('.finger-plot[data-finger={finger}] canvas').toDataURL()"
@@ -70,7 +45,8 @@ def canvas_hash(page: Page, finger: str) -> str:
 
 
 def test_late_samples_are_coalesced_into_fewer_frames_and_all_drawn(page: Page, service: Service):
-    open_live(page, service)
+    open_live(page, service, "frames")
+    wait_js(page, "window.exohandLive && window.exohandLive.loop !== null")
     page.evaluate(FEED, [0, 40, 0.0])
     on_time = page.evaluate(LOOP)
     assert on_time["interval"] == 0 and on_time["lag"] < 25, on_time
@@ -91,7 +67,8 @@ def test_late_samples_are_coalesced_into_fewer_frames_and_all_drawn(page: Page, 
 
 
 def test_a_plot_out_of_view_is_redrawn_when_it_comes_back(page: Page, service: Service):
-    open_live(page, service)
+    open_live(page, service, "frames")
+    wait_js(page, "window.exohandLive && window.exohandLive.loop !== null")
     little = page.locator(".finger-plot[data-finger=little]")
     assert not little.evaluate(
         "el => el.getBoundingClientRect().top < window.innerHeight"

@@ -4,26 +4,11 @@ within 2x of its value after 1 minute, and every sample is drawn."""
 
 from __future__ import annotations
 
-from playwright.sync_api import Page, expect
+from playwright.sync_api import Page
 
-from tests.e2e.conftest import Service, login, shot
+from tests.e2e.conftest import Service, shot
+from tests.e2e.live_page import open_live
 
-FOUR = {
-    "kind": "passive",
-    "repetitions": 10,
-    "sets": 1,
-    "rest_between_sets_s": 0,
-    "fingers": {
-        f: {
-            "trajectory": "ramp",
-            "from_stroke_mm": 10,
-            "to_stroke_mm": 40,
-            "speed_mm_s": 10,
-            "hold_s": 1,
-        }
-        for f in ("index", "middle", "ring", "little")
-    },
-}
 RATE_HZ = 20
 # Synthetic stream messages, shaped like the runner's (app/sessions/runner.py), fed
 # `per_frame` at a time so that the page draws between batches as it would live.
@@ -60,17 +45,7 @@ def heap_mb(page: Page, cdp) -> float:  # type: ignore[no-untyped-def]
 
 
 def test_live_page_memory_is_flat_over_ten_simulated_minutes(page: Page, service: Service):
-    staff = service.token("therapist@exohand.local")
-    rx = service.api(
-        "POST", "/patients/1/prescriptions", staff, json={"name": "four", "protocol": FOUR}
-    ).json()
-    s = service.api(
-        "POST", "/patients/1/sessions", staff, json={"prescription_id": rx["id"]}
-    ).json()
-    login(page, service, "therapist")
-    expect(page.get_by_role("link", name="DEMO-001")).to_be_visible()
-    page.goto(f"{service.url}/#/patients/1/sessions/{s['id']}")
-    expect(page.locator(".finger-plot")).to_have_count(4)
+    open_live(page, service, "four")
     cdp = page.context.new_cdp_session(page)
     cdp.send("Performance.enable")
     n = page.evaluate(FEED, [0, 60, 8])
