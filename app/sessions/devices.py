@@ -38,6 +38,10 @@ EMULATOR_SCHEME = "emulator"
 # session that starts meanwhile must not do that work twice at the same time.
 EMULATOR_BUILD_LOCK = threading.Lock()
 CONNECT_TIMEOUT_S = 5.0
+# A kept connection whose link dropped (a board reset, a stalled machine) reconnects on its
+# own (SerialDevice); a new user waits this long for it before the device counts as down.
+RELINK_WAIT_S = 5.0
+RELINK_POLL_S = 0.05
 
 
 class DeviceUnavailableError(RuntimeError):
@@ -155,6 +159,17 @@ def open_device(url: str, baudrate: int = 115200) -> tuple[Device, EmulatedBoard
     return device, board
 
 
+def relinked(dev: Device, timeout_s: float | None = None) -> bool:
+    """Whether the link of ``dev`` is up within ``timeout_s`` (wall time, default
+    :data:`RELINK_WAIT_S`; the driver reconnects on its own after a loss)."""
+    deadline = time.monotonic() + (RELINK_WAIT_S if timeout_s is None else timeout_s)
+    while dev.state is not LinkState.CONNECTED:
+        if dev.state is LinkState.CLOSED or time.monotonic() >= deadline:
+            return False
+        time.sleep(RELINK_POLL_S)
+    return True
+
+
 class DeviceHub:
     """Keeps devices connected (by device id) and leases each to one user at a time.
 
@@ -180,11 +195,16 @@ class DeviceHub:
             busy = self._opening.get(device_id) or (conn.holder if conn else None)
             if busy is not None:
                 raise DeviceBusyError(f"device {device_id} is in use by {busy}")
-            if conn is not None and conn.url == url and conn.device.state is not LinkState.CLOSED:
-                conn.holder, conn.released_at = holder, None
-                return conn
-            stale = self._connections.pop(device_id, None)
-            self._opening[device_id] = holder
+            kept = conn if conn is not None and conn.url == url else None
+            if kept is not None and kept.device.state is not LinkState.CLOSED:
+                kept.holder, kept.released_at = holder, None
+            else:
+                kept = None
+                stale = self._connections.pop(device_id, None)
+                self._opening[device_id] = holder
+        if kept is not None:
+            self._await_link(device_id, kept, holder)
+            return kept
         try:
             if stale is not None:
                 stale.close()
@@ -198,6 +218,16 @@ class DeviceHub:
         with self._lock:
             self._connections[device_id] = conn
         return conn
+
+    def _await_link(self, device_id: int, conn: Connection, holder: str) -> None:
+        """Give a kept ``conn`` whose link dropped :data:`RELINK_WAIT_S` to reconnect;
+        release it and raise :class:`DeviceUnavailableError` if it stays down."""
+        if not relinked(conn.device):
+            self.release(device_id, holder)
+            raise DeviceUnavailableError(
+                f"device {device_id} at {conn.url!r}: the link is {conn.device.state.value} "
+                f"and did not come back within {RELINK_WAIT_S:.0f} s"
+            )
 
     def release(self, device_id: int, holder: str) -> None:
         """End ``holder``'s lease; the device stays connected for the next user."""

@@ -60,6 +60,7 @@ from app.sessions.devices import (
     DeviceHub,
     DeviceUnavailableError,
     DeviceUrlError,
+    relinked,
 )
 from app.sessions.emg_program import EmgProgram, emg_source
 from app.sessions.fanout import Broadcaster
@@ -73,7 +74,13 @@ from device.emg.errors import CalibrationError, EmgError, EmgSourceError
 from device.emg.stream import EmgChunk, EmgSource
 from device.geometry import load_finger
 from device.interface import Device as DeviceApi
-from device.interface import DeviceError, TareError
+from device.interface import (
+    DeviceError,
+    DeviceTimeoutError,
+    LinkLostError,
+    NotConnectedError,
+    TareError,
+)
 
 ACK_TIMEOUT_S = 3.0
 REQUEST_TIMEOUT_S = 10.0
@@ -83,6 +90,8 @@ ENTRY_SPEED_MM_S = 10.0
 ENTRY_STEP_S = 0.05
 ENTRY_TOLERANCE_MM = 0.5
 ENTRY_TIMEOUT_S = 8.0
+TELEMETRY_WAIT_S = 2.0  # for a first telemetry frame after configuring (20 Hz nominal)
+CONFIGURE_RELINK_RETRIES = 1  # configurations sent again after a link loss while configuring
 RATE_TOLERANCE = 0.02  # a source's nominal rate may differ this much from the calibration's
 
 
@@ -389,14 +398,21 @@ class SessionManager:
         if absent:
             raise conflict(f"the board drives {info.n_fingers} fingers; no channel for "
                            f"{', '.join(absent)}")  # fmt: skip
-        try:
-            dev.clear_faults().result(ACK_TIMEOUT_S)  # every finger IDLE, latched faults gone
-            dev.faults()
-            for p in plans:
-                base = FingerConfig(p.finger.value, p.proximal_mm, p.middle_mm, p.limits)
-                enter_range(dev, channels[p.finger], program.configure(p.finger, base))
-        except (DeviceError, FutureTimeout) as err:
-            raise conflict(f"the device refused the configuration: {err}") from err
+        for attempt in range(1 + CONFIGURE_RELINK_RETRIES):
+            try:
+                dev.clear_faults().result(ACK_TIMEOUT_S)  # every finger IDLE, faults gone
+                dev.faults()
+                for p in plans:
+                    base = FingerConfig(p.finger.value, p.proximal_mm, p.middle_mm, p.limits)
+                    enter_range(dev, channels[p.finger], program.configure(p.finger, base))
+                break
+            except (LinkLostError, NotConnectedError) as err:
+                # The link dropped before any session motion; the board's watchdog has
+                # stopped the motors. Configure again from the start once it is back.
+                if attempt == CONFIGURE_RELINK_RETRIES or not relinked(dev):
+                    raise conflict(f"the device refused the configuration: {err}") from err
+            except (DeviceError, FutureTimeout) as err:
+                raise conflict(f"the device refused the configuration: {err}") from err
         dev.sleep(SETTLE_S)
         names = {ch: f.value for f, ch in channels.items()}
         tripped = {
@@ -547,6 +563,20 @@ def latest_stroke(dev: DeviceApi, channel: int) -> float | None:
     return None if sample is None else sample.fingers[channel].raw.stroke_mm
 
 
+def fresh_stroke(dev: DeviceApi, channel: int, since: float) -> float:
+    """The stroke of ``channel`` (mm) in a telemetry frame decoded at or after ``since``
+    (device clock, s); waits up to :data:`TELEMETRY_WAIT_S` for one (a loaded host decodes
+    late), else raises :class:`DeviceTimeoutError`."""
+    deadline = since + TELEMETRY_WAIT_S
+    while (sample := dev.latest()) is None or sample.host_time_s < since:
+        if dev.now() >= deadline:
+            raise DeviceTimeoutError(
+                f"no telemetry from the device within {TELEMETRY_WAIT_S:g} s of configuring"
+            )
+        dev.sleep(ENTRY_STEP_S)
+    return sample.fingers[channel].raw.stroke_mm
+
+
 def enter_range(dev: DeviceApi, channel: int, config: FingerConfig) -> None:
     """Configure a finger with ``config``; a finger resting more open than its safe minimum
     stroke is first brought into range (configured with the open end at 0 mm, moved at
@@ -559,9 +589,10 @@ def enter_range(dev: DeviceApi, channel: int, config: FingerConfig) -> None:
     dev.configure(channel, replace(config, limits=replace(lim, stroke_min_mm=0.0))).result(
         ACK_TIMEOUT_S
     )
+    configured_at = dev.now()
     dev.sleep(SETTLE_S)
-    stroke = latest_stroke(dev, channel)
-    if stroke is not None and stroke < lim.stroke_min_mm - ENTRY_TOLERANCE_MM:
+    stroke = fresh_stroke(dev, channel, configured_at)
+    if stroke < lim.stroke_min_mm - ENTRY_TOLERANCE_MM:
         target = min(lim.stroke_min_mm + ENTRY_TOLERANCE_MM, lim.stroke_max_mm)
         ref = max(stroke, 0.0)
         deadline = dev.now() + ENTRY_TIMEOUT_S
@@ -570,7 +601,9 @@ def enter_range(dev: DeviceApi, channel: int, config: FingerConfig) -> None:
             dev.set_mode(channel, Mode.POSITION, ref)
             dev.sleep(ENTRY_STEP_S)
             now = latest_stroke(dev, channel)
-            if ref >= target and now is not None and now >= lim.stroke_min_mm:
+            # A margin inside the range: the finger settles back a little when set IDLE, and
+            # the supervisor trips on one noisy sample under the minimum.
+            if ref >= target and now is not None and now >= target - ENTRY_TOLERANCE_MM / 2:
                 break
         dev.set_mode(channel, Mode.IDLE).result(ACK_TIMEOUT_S)
     dev.configure(channel, config).result(ACK_TIMEOUT_S)

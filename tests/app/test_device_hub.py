@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import threading
 import time
 
 import pytest
 
+import app.sessions.devices as devices
 from app.sessions.devices import (
     DeviceBusyError,
     DeviceHub,
@@ -58,3 +60,38 @@ def test_unreachable_and_malformed_devices_are_typed_errors():
     assert parse_emulator_url("emulator://?fingers=2&transport=pty").fingers == 2
     hub.acquire(3, "sim://hub-c?rate=1", 115200, "y")  # the failed open left no lease
     hub.close()
+
+
+def _wait_state(conn: devices.Connection, state: LinkState, timeout_s: float = 5.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while conn.device.state is not state:
+        assert time.monotonic() < deadline, f"link stayed {conn.device.state.value}"
+        time.sleep(0.02)
+
+
+def test_a_kept_device_whose_link_dropped_is_handed_out_once_it_is_back(monkeypatch):
+    monkeypatch.setattr(devices, "RELINK_WAIT_S", 3.0)
+    hub = DeviceHub()
+    try:
+        conn = hub.acquire(4, "emulator://?fingers=1", 115200, "session 1")
+        hub.release(4, "session 1")
+        assert conn.board is not None
+        conn.board.server.call(conn.board.server.transport.unplug).result(2.0)
+        _wait_state(conn, LinkState.LOST)
+        timer = threading.Timer(0.5, lambda: conn.board.server.call(
+            conn.board.server.transport.replug))  # fmt: skip
+        timer.start()
+        t0 = time.monotonic()
+        again = hub.acquire(4, "emulator://?fingers=1", 115200, "session 2")
+        assert again is conn and again.device.state is LinkState.CONNECTED
+        assert 0.4 < time.monotonic() - t0 < 3.0  # waited for the reconnection, not longer
+        hub.release(4, "session 2")
+
+        conn.board.server.call(conn.board.server.transport.unplug).result(2.0)
+        _wait_state(conn, LinkState.LOST)
+        t0 = time.monotonic()
+        with pytest.raises(DeviceUnavailableError, match="did not come back within 3 s"):
+            hub.acquire(4, "emulator://?fingers=1", 115200, "session 3")
+        assert 2.9 < time.monotonic() - t0 < 4.5 and conn.holder is None  # lease released
+    finally:
+        hub.close()
