@@ -1,14 +1,29 @@
 """Real-time emulator: the DSP twin on a 1 kHz wall-clock schedule behind a pty or TCP port.
 
 :class:`RealTimeServer` runs one thread that interleaves the control periods and the host
-I/O the way the board's main loop does: it waits for the next period boundary in
-``select`` (serving host bytes as they arrive, so an ACK leaves at once), runs
-:meth:`FirmwareLink.tick` (sensors -> supervisor -> control -> PWM -> plant), and writes what
-the link produced (telemetry every 50 ms, fault reports, answers). Deadlines are absolute
-(``t0 + k * period``), so lateness never accumulates into drift; the lateness of each tick's
-start is recorded as the loop's jitter. If the process is stalled for more than
-``max_catchup_s`` the schedule is moved forward instead of running a burst of late ticks
-(counted in ``skipped_ticks``).
+I/O the way the board's main loop does: it waits for the next wake-up in ``select``
+(serving host bytes as they arrive, so an ACK leaves at once), runs the control periods due
+by then with :meth:`FirmwareLink.advance` (sensors -> supervisor -> control -> PWM -> plant,
+each period computed in full at its 1 ms step of simulated time), and writes what the link
+produced (telemetry every 50 ms, fault reports, answers).
+
+The loop wakes every ``ticks_per_wake`` periods (default 10, i.e. 100 wake-ups/s) and at
+every telemetry tick, not once per period: the control periods between two wake-ups are
+computed in one call of the compiled twin (the per-call cost, not the arithmetic, dominated
+a 1 kHz Python loop: ~18 % of a core per idle 4-finger board). Simulated time stays on the
+1 kHz schedule and host input keeps its place in it: before host bytes are applied, the
+periods due by their arrival (``floor((now - t0) / period)``) are computed, so a command or
+heartbeat takes effect at the period boundary it arrived in, as with one wake-up per period.
+What changes is only when the board's own output leaves: telemetry still leaves at its
+tick's deadline (a wake-up falls on every telemetry tick); a fault report raised by the
+supervisor in period ``k`` leaves at the next wake-up, at most ``ticks_per_wake - 1`` ms
+after ``k``'s deadline (its TICK field still names ``k``). ``ticks_per_wake=1`` is the
+one-wake-up-per-period loop.
+
+Deadlines are absolute (``t0 + k * period``), so lateness never accumulates into drift; the
+lateness of each wake-up is recorded as the loop's jitter. If the process is stalled for
+more than ``max_catchup_s`` the schedule is moved forward instead of running a burst of late
+ticks (counted in ``skipped_ticks``).
 
 Control commands (fault injection, statistics) are executed by the loop thread between
 ticks, either from another thread (:meth:`RealTimeServer.call`) or as text lines on a file
@@ -78,8 +93,12 @@ class RealTimeServer:
         max_catchup_s: float = 0.1,
         clock: Callable[[], float] = time.monotonic,
         freeze_gc: bool = False,
+        ticks_per_wake: int = 10,
     ) -> None:
+        if ticks_per_wake < 1:
+            raise ValueError(f"ticks_per_wake must be >= 1, got {ticks_per_wake}")
         self.link = link
+        self.ticks_per_wake = ticks_per_wake
         self.transport = transport
         self.jitter = JitterLog()
         self.skipped_ticks = 0
@@ -96,6 +115,9 @@ class RealTimeServer:
         self._stopping = False
         self._replug_at: float | None = None
         self._ready = threading.Event()
+        # schedule: period k (counted from the loop's start) is due at t0 + k * period
+        self._t0 = 0.0
+        self._k = 0
 
     # ---------------------------------------------------------------- control from threads
 
@@ -220,18 +242,20 @@ class RealTimeServer:
         """Serve until :meth:`stop`, ``quit`` or ``duration_s`` of wall time."""
         clock = self._clock
         period = self.link.period_s
+        link = self.link
         if self.freeze_gc:
             # Everything built so far (modules, compiled code, the plant) is long-lived: move
             # it out of the collector's reach, so a full collection during the loop is short.
             gc.freeze()
-        t0 = clock()
-        end = None if duration_s is None else t0 + duration_s
-        k = 0
+        self._t0 = clock()
+        self._k = 0
+        end = None if duration_s is None else self._t0 + duration_s
         self._running = True
         try:
             while not self._stopping:
-                deadline = t0 + (k + 1) * period
-                self._serve_until(deadline)
+                target = self._k + min(self.ticks_per_wake, link.ticks_to_telemetry())
+                deadline = self._t0 + target * period
+                self._serve_until(deadline, target)
                 if self._stopping:
                     break
                 now = clock()
@@ -239,12 +263,11 @@ class RealTimeServer:
                 if late > self.max_catchup_s:
                     skip = int(late / period)
                     self.skipped_ticks += skip
-                    t0 += skip * period
+                    self._t0 += skip * period
                     late -= skip * period
                 self.jitter.add(late)
-                self.link.tick(now)
-                self.transport.write(self.link.take_output())
-                k += 1
+                self._advance_to(target, now)
+                self.transport.write(link.take_output())
                 self._ready.set()
                 if self._replug_at is not None and now >= self._replug_at:
                     self.replug()
@@ -255,6 +278,14 @@ class RealTimeServer:
             self._ready.set()
             self._fail_calls()
 
+    def _advance_to(self, k: int, now: float) -> None:
+        """Compute the control periods up to period ``k`` of the schedule (none if there)."""
+        link = self.link
+        while self._k < k:
+            before = link.tick_count
+            link.advance(k - self._k, now)  # stops at a telemetry tick; the loop goes on
+            self._k += link.tick_count - before
+
     def close(self) -> None:
         """Release the port and the wake-up pipe (after :meth:`run` returned)."""
         self.transport.close()
@@ -262,11 +293,15 @@ class RealTimeServer:
             with contextlib.suppress(OSError):
                 os.close(fd)
 
-    def _serve_until(self, deadline: float) -> None:
-        """Serve the host (and commands) until ``deadline``. A loop already past it still
-        polls once: the board's UART receives whatever the control loop is doing, so a late
-        loop must not leave the host's heartbeats unread (a false WATCHDOG trip)."""
+    def _serve_until(self, deadline: float, target: int) -> None:
+        """Serve the host (and commands) until ``deadline``, the due time of period
+        ``target``. Host bytes and commands are applied after the periods due by their
+        arrival (at most up to ``target``) have been computed. A loop already past the
+        deadline still polls once: the board's UART receives whatever the control loop is
+        doing, so a late loop must not leave the host's heartbeats unread (a false WATCHDOG
+        trip)."""
         clock = self._clock
+        period = self.link.period_s
         while not self._stopping:
             timeout = max(0.0, deadline - clock())
             fds = [*self.transport.fds(), self._wake_r]
@@ -280,6 +315,10 @@ class RealTimeServer:
                 continue  # an fd closed by unplug between fds() and select
             if not readable:
                 return  # the deadline came (or the poll of a late loop found nothing)
+            # The periods that ended before this input came run first, so host bytes and
+            # commands act at the period boundary they arrived in (see the module doc).
+            now = clock()
+            self._advance_to(min(target, int((now - self._t0) / period)), now)
             for fd in readable:
                 if fd == self._wake_r:
                     with contextlib.suppress(BlockingIOError):
@@ -336,8 +375,9 @@ class RealTimeServer:
 def request_realtime(priority: int = 10) -> bool:
     """Ask for ``SCHED_FIFO`` at ``priority`` for the calling thread; ``False`` if refused.
 
-    The loop sleeps between ticks (about 0.15 ms of work per 1 ms period), so a real-time
-    priority only makes its wake-ups punctual on a loaded machine; the kernel's real-time
+    The loop sleeps between wake-ups (about 0.3 ms of work per 10 ms for four fingers on
+    the 2-core test machine), so a real-time priority only makes its wake-ups punctual on a
+    loaded machine; the kernel's real-time
     throttling still bounds it. Needs CAP_SYS_NICE (or root); otherwise the loop runs at
     normal priority with larger jitter.
     """

@@ -20,13 +20,15 @@ PERIOD_S = 0.001
 
 def test_a_loop_behind_its_schedule_still_reads_the_host():
     link = build_link(n_fingers=1, seed=3)
-    tick = link.tick
+    advance = link.advance
 
-    def slow_tick(now: float) -> None:  # 1.3 periods per tick: every deadline is in the past
-        tick(now)
-        time.sleep(1.3 * PERIOD_S)  # (sleeping, not spinning: the host's threads run)
+    def slow_advance(n: int, now: float = 0.0) -> None:
+        # 1.3 periods per period computed: every deadline is in the past
+        before = link.tick_count
+        advance(n, now)
+        time.sleep(1.3 * PERIOD_S * (link.tick_count - before))  # (sleeping, not spinning)
 
-    link.tick = slow_tick  # type: ignore[method-assign]
+    link.advance = slow_advance  # type: ignore[method-assign]
     server = RealTimeServer(link, TcpTransport("127.0.0.1", 0))
     thread = server.start_thread()
     dev = SerialDevice(server.transport.endpoint())
