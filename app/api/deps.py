@@ -2,22 +2,28 @@
 
 Access checks run as dependencies, before the request body is validated, so a caller who may
 not touch a patient learns nothing from validation errors either.
+
+The dependencies are ``async``: they run on the event loop, not each in a worker thread (a
+thread hop per dependency cost more CPU than the work itself: ``docs/service-design.md``
+"API latency"). What they do there is short and read-only: open the ORM session (no I/O
+until its first query), one indexed token lookup, one access-checked patient lookup.
+Handlers stay synchronous (one worker thread each) and do the writes.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import AsyncIterator
 from typing import Annotated, TypeVar
 
 from argon2 import PasswordHasher
 from fastapi import Depends, Path, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
-from sqlalchemy import select
+from sqlalchemy import bindparam, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from app.api.problems import ProblemError, conflict, forbidden, not_found
-from app.auth.access import can_treat, visible_patients
+from app.auth.access import can_treat, viewer, visible_to
 from app.auth.audit import Caller
 from app.auth.tokens import find_token
 from app.config import Settings
@@ -29,17 +35,17 @@ M = TypeVar("M")
 bearer = HTTPBearer(auto_error=False, description="token from POST /api/v1/auth/login")
 
 
-def get_db(request: Request) -> Iterator[Session]:
+async def get_db(request: Request) -> AsyncIterator[Session]:
     """One session per request; the handler commits its unit of work."""
     with request.app.state.session_factory() as session:
         yield session
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def get_hasher(request: Request) -> PasswordHasher:
+async def get_hasher(request: Request) -> PasswordHasher:
     return request.app.state.hasher
 
 
@@ -54,7 +60,7 @@ def unauthenticated(detail: str) -> ProblemError:
     )
 
 
-def get_caller(
+async def get_caller(
     request: Request,
     db: Db,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
@@ -72,13 +78,13 @@ def get_caller(
 CurrentCaller = Annotated[Caller, Depends(get_caller)]
 
 
-def require_admin(caller: CurrentCaller) -> Caller:
+async def require_admin(caller: CurrentCaller) -> Caller:
     if caller.role is not Role.ADMIN:
         raise forbidden("administrators only")
     return caller
 
 
-def require_staff(caller: CurrentCaller) -> Caller:
+async def require_staff(caller: CurrentCaller) -> Caller:
     if not can_treat(caller.user):
         raise forbidden("therapists and administrators only")
     return caller
@@ -88,20 +94,26 @@ AdminCaller = Annotated[Caller, Depends(require_admin)]
 StaffCaller = Annotated[Caller, Depends(require_staff)]
 
 
-def readable_patient(
+_READABLE = {  # per role, built once: the check runs on most requests
+    role: select(Patient).where(Patient.id == bindparam("patient_id"), visible_to(role))
+    for role in Role
+}
+
+
+async def readable_patient(
     db: Db, caller: CurrentCaller, patient_id: Annotated[int, Path(ge=1)]
 ) -> Patient:
     """The patient of the path, if the caller may see it (404 otherwise, existence hidden);
     existence and access in one query."""
     patient = db.scalars(
-        select(Patient).where(Patient.id == patient_id, visible_patients(caller.user))
+        _READABLE[caller.role], {"patient_id": patient_id, **viewer(caller.user)}
     ).first()
     if patient is None:
         raise not_found("patient", patient_id)
     return patient
 
 
-def treatable_patient(
+async def treatable_patient(
     caller: CurrentCaller, patient: Annotated[Patient, Depends(readable_patient)]
 ) -> Patient:
     """The patient of the path, if the caller may also change its clinical data (403)."""

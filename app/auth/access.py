@@ -9,7 +9,7 @@
 
 from __future__ import annotations
 
-from sqlalchemy import ColumnElement, select, true
+from sqlalchemy import ColumnElement, bindparam, select, true
 from sqlalchemy.orm import Session
 
 from app.db.enums import Role
@@ -22,12 +22,32 @@ def visible_patients(user: User) -> ColumnElement[bool]:
     """SQL condition on :class:`Patient` selecting the patients ``user`` may see."""
     if user.role is Role.ADMIN:
         return true()
-    if user.role is Role.THERAPIST:
-        assigned = select(PatientTherapist.patient_id).where(
-            PatientTherapist.therapist_id == user.id
+    return visible_to(user.role).params(viewer_id=user.id)
+
+
+# One condition per role, built once; its viewer is the bind parameter ``viewer_id``. Hot
+# paths build their statements on it once too and pass ``viewer_id`` when executing (a
+# statement built per request cost more than the query it runs: docs/service-design.md).
+_VISIBLE: dict[Role, ColumnElement[bool]] = {
+    Role.ADMIN: true(),
+    Role.THERAPIST: Patient.id.in_(
+        select(PatientTherapist.patient_id).where(
+            PatientTherapist.therapist_id == bindparam("viewer_id")
         )
-        return Patient.id.in_(assigned)
-    return Patient.account_user_id == user.id
+    ),
+    Role.PATIENT: Patient.account_user_id == bindparam("viewer_id"),
+}
+
+
+def visible_to(role: Role) -> ColumnElement[bool]:
+    """:func:`visible_patients` for any user of ``role``, the user's id left as the bind
+    parameter ``viewer_id`` (see :func:`viewer`)."""
+    return _VISIBLE[role]
+
+
+def viewer(user: User) -> dict[str, int]:
+    """The parameters of :func:`visible_to`'s condition for ``user``."""
+    return {"viewer_id": user.id}
 
 
 def can_see_patient(db: Session, user: User, patient_id: int) -> bool:

@@ -12,16 +12,25 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import ColumnElement, insert, or_, select
+from sqlalchemy import ColumnElement, Integer, bindparam, cast, insert, or_, select
 from sqlalchemy.orm import Session
 
 from app.db.base import utcnow
 from app.db.enums import AuditAction, Role
-from app.db.models import AuditEvent, AuditEventPatient, User
+from app.db.models import AuditEvent, AuditEventPatient, Patient, User
 
 # Core tables: the list-read INSERTs skip the ORM's per-row bookkeeping (the hot path).
 EVENTS = AuditEvent.__table__
 PATIENT_LINKS = AuditEventPatient.__table__
+# Built once: the parameters come with each execution (no per-request statement building).
+_INSERT_EVENT = insert(EVENTS).returning(EVENTS.c.id)
+# One statement for all the links of an entry (per-row parameter sets cost ~40 us each).
+_INSERT_LINKS = insert(PATIENT_LINKS).from_select(
+    ["audit_event_id", "patient_id"],
+    select(cast(bindparam("event_id"), Integer), Patient.id).where(
+        Patient.id.in_(bindparam("ids", expanding=True))
+    ),
+)
 
 
 @dataclass(frozen=True)
@@ -67,6 +76,27 @@ def record(
     )
 
 
+def record_read(
+    db: Session, caller: Caller, resource_type: str, resource_id: object, patient_id: int | None
+) -> None:
+    """One READ entry for one resource shown to ``caller``, inserted now (Core, built once:
+    the hot read paths; committed with the request like :func:`record`)."""
+    db.execute(
+        _INSERT_EVENT,
+        {
+            "occurred_at": utcnow(),
+            "actor_user_id": caller.id,
+            "actor_role": caller.role,
+            "action": AuditAction.READ,
+            "resource_type": resource_type,
+            "resource_id": str(resource_id),
+            "patient_id": patient_id,
+            "client": caller.client,
+            "detail": {},
+        },
+    )
+
+
 def record_reads(
     db: Session,
     caller: Caller,
@@ -83,26 +113,20 @@ def record_reads(
     if not rows:
         return
     patient_ids = sorted({pid for _, pid in rows if pid is not None})
-    event_id = db.scalar(
-        insert(EVENTS)
-        .values(
-            occurred_at=utcnow(),
-            actor_user_id=caller.id,
-            actor_role=caller.role,
-            action=AuditAction.READ,
-            resource_type=resource_type,
-            resource_id=None,
-            patient_id=patient_ids[0] if len(patient_ids) == 1 else None,
-            client=caller.client,
-            detail={"ids": [rid for rid, _ in rows]},
-        )
-        .returning(EVENTS.c.id)
-    )
+    event = {
+        "occurred_at": utcnow(),
+        "actor_user_id": caller.id,
+        "actor_role": caller.role,
+        "action": AuditAction.READ,
+        "resource_type": resource_type,
+        "resource_id": None,
+        "patient_id": patient_ids[0] if len(patient_ids) == 1 else None,
+        "client": caller.client,
+        "detail": {"ids": [rid for rid, _ in rows]},
+    }
+    event_id = db.execute(_INSERT_EVENT, event).scalar_one()
     if len(patient_ids) > 1:
-        db.execute(
-            insert(PATIENT_LINKS),
-            [{"audit_event_id": event_id, "patient_id": pid} for pid in patient_ids],
-        )
+        db.execute(_INSERT_LINKS, {"event_id": event_id, "ids": patient_ids})
 
 
 def concerning_patient(patient_id: int) -> ColumnElement[bool]:

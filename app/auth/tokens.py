@@ -9,7 +9,7 @@ import hashlib
 import secrets
 from datetime import datetime, timedelta
 
-from sqlalchemy import select
+from sqlalchemy import bindparam, select
 from sqlalchemy.orm import Session, contains_eager
 
 from app.db.base import utcnow
@@ -29,17 +29,21 @@ def issue_token(db: Session, user: User, ttl_s: float) -> tuple[str, datetime]:
     return token, expires_at
 
 
+# Built once (every authenticated request runs it).
+_BY_DIGEST = (
+    select(AuthToken)
+    .join(AuthToken.user)
+    .options(contains_eager(AuthToken.user))
+    .where(AuthToken.token_sha256 == bindparam("digest"))
+)
+
+
 def find_token(db: Session, token: str) -> AuthToken | None:
     """The live token record for ``token`` (not expired, not revoked, user active), or None.
 
     One indexed lookup by digest that loads the user with it (no password hashing here:
     argon2 runs only at login)."""
-    row = db.scalars(
-        select(AuthToken)
-        .join(AuthToken.user)
-        .options(contains_eager(AuthToken.user))
-        .where(AuthToken.token_sha256 == digest(token))
-    ).first()
+    row = db.scalars(_BY_DIGEST, {"digest": digest(token)}).first()
     if row is None or row.revoked_at is not None or row.expires_at <= utcnow():
         return None
     if not row.user.is_active:

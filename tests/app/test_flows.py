@@ -340,3 +340,33 @@ def test_users_are_listed_by_role_without_password_hashes(world):
     )
     assert page["items"] and {u["role"] for u in page["items"]} == {"patient"}
     assert all("password_hash" not in u for u in page["items"])
+
+
+def test_patient_list_pages_searches_and_shows_each_role_its_own(world):
+    a, t = world.headers("admin"), world.headers("therapist")
+    made = [
+        _ok(world.client.post("/api/v1/patients", headers=t, json={
+            "identifier": f"LIST-{k}", "affected_hand": "left",
+            "diagnosis": "tetraplegia C6" if k % 2 else "stroke"}), 201)["id"]
+        for k in range(5)
+    ]  # fmt: skip
+    everyone = _ok(world.client.get("/api/v1/patients", headers=a, params={"limit": 200}))
+    mine = _ok(world.client.get("/api/v1/patients", headers=t, params={"limit": 200}))
+    assert everyone["total"] == len(everyone["items"]) > mine["total"] == len(mine["items"])
+    assert set(made) <= {p["id"] for p in mine["items"]}
+    assert all(world.users["therapist"].id in p["therapist_ids"] for p in mine["items"])
+    ids = [p["identifier"] for p in everyone["items"]]
+    assert ids == sorted(ids)
+    page = _ok(world.client.get("/api/v1/patients", headers=a, params={"limit": 2, "offset": 1}))
+    assert [p["identifier"] for p in page["items"]] == ids[1:3]
+    assert page["total"] == everyone["total"]
+    past = _ok(world.client.get("/api/v1/patients", headers=a, params={"offset": 10_000}))
+    assert past["items"] == [] and past["total"] == everyone["total"]
+    found = _ok(world.client.get("/api/v1/patients", headers=t, params={"q": "TETRA"}))
+    assert {p["id"] for p in found["items"]} == set(made[1::2]) and found["total"] == 2
+    none = _ok(world.client.get("/api/v1/patients", headers=t, params={"q": "LIST-", "offset": 9}))
+    assert none == {"items": [], "total": 5, "limit": 50, "offset": 9}
+    own = _ok(world.client.get("/api/v1/patients", headers=world.headers("patient")))
+    assert [p["id"] for p in own["items"]] == [world.patient_id] and own["total"] == 1
+    assert _ok(world.client.get("/api/v1/patients", headers=world.headers("other_therapist"),
+                                params={"q": "LIST-"}))["total"] == 0  # fmt: skip

@@ -188,7 +188,7 @@ def session_summary(
     """The outcome measures: stored once the session has ended; before that, the measures
     of what has been stored so far."""
     s = owned(db, TherapySession, session_id, patient, "session")
-    audit.record(db, caller, AuditAction.READ, "session_summary", s.id, patient.id)
+    audit.record_read(db, caller, "session_summary", s.id, patient.id)
     db.commit()
     data = s.summary if s.state in TERMINAL and s.summary else summarize(db, s)
     return SessionSummary.model_validate(data)

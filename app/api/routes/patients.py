@@ -5,7 +5,8 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Path, Query
-from sqlalchemy import or_, select
+from pydantic import TypeAdapter
+from sqlalchemy import bindparam, or_, select
 
 from app.api.crud import apply_changes
 from app.api.deps import (
@@ -17,16 +18,38 @@ from app.api.deps import (
     TreatablePatient,
     flush,
 )
-from app.api.pagination import Page, Paging, fetch_page
+from app.api.pagination import Page, Paging, fetch_page_rows
 from app.api.problems import field_error, invalid
 from app.auth import audit
-from app.auth.access import visible_patients
+from app.auth.access import viewer, visible_to
 from app.db.enums import AuditAction, Role
 from app.db.models import Patient, PatientTherapist, User
 from app.schemas.patients import AccountLink, PatientCreate, PatientOut, PatientUpdate
 
 router = APIRouter(prefix="/patients", tags=["patients"])
 UserId = Annotated[int, Path(ge=1)]
+
+
+_LIST_KEYS = [k for k in PatientOut.model_fields if k != "therapist_ids"]
+_LIST_COLUMNS = [getattr(Patient, k) for k in _LIST_KEYS]
+_ITEMS = TypeAdapter(list[PatientOut])
+_SEARCH = or_(
+    Patient.identifier.ilike(bindparam("like")), Patient.diagnosis.ilike(bindparam("like"))
+)
+# The most read list: its statements are built once per (role, searching), the caller, the
+# search and the page bound at execution; columns, not ORM objects (docs/service-design.md).
+_LIST = {
+    (role, searching): select(*_LIST_COLUMNS)
+    .where(visible_to(role), *([_SEARCH] if searching else []))
+    .order_by(Patient.identifier)
+    for role in Role
+    for searching in (False, True)
+}
+_THERAPISTS = (
+    select(PatientTherapist.patient_id, PatientTherapist.therapist_id)
+    .where(PatientTherapist.patient_id.in_(bindparam("ids", expanding=True)))
+    .order_by(PatientTherapist.therapist_id)
+)
 
 
 @router.get("", response_model=Page[PatientOut])
@@ -39,14 +62,13 @@ def list_patients(
     ] = None,
 ) -> Page[PatientOut]:
     """The patients the caller may see, by identifier."""
-    stmt = select(Patient).where(visible_patients(caller.user)).order_by(Patient.identifier)
-    if q:
-        like = f"%{q.lower()}%"
-        stmt = stmt.where(or_(Patient.identifier.ilike(like), Patient.diagnosis.ilike(like)))
-    rows, total = fetch_page(db, stmt, page)
-    therapists = _therapist_ids(db, [p.id for p in rows])
-    items = [PatientOut.of(p, therapists[p.id]) for p in rows]
-    audit.record_reads(db, caller, "patient", [(p.id, p.id) for p in rows])
+    params = {**viewer(caller.user), "like": f"%{(q or '').lower()}%"}
+    rows, total = fetch_page_rows(db, _LIST[(caller.role, bool(q))], page, params)
+    therapists = _therapist_ids(db, [r.id for r in rows])
+    items = _ITEMS.validate_python(  # the rows end with _total, which zip leaves out
+        [dict(zip(_LIST_KEYS, r, strict=False), therapist_ids=therapists[r.id]) for r in rows]
+    )
+    audit.record_reads(db, caller, "patient", [(r.id, r.id) for r in rows])
     db.commit()  # the read's audit entry, last: the write lock is held only for the commit
     return Page(items=items, total=total, limit=page.limit, offset=page.offset)
 
@@ -55,10 +77,7 @@ def _therapist_ids(db: Db, patient_ids: list[int]) -> dict[int, list[int]]:
     """Assigned therapists per patient in one query (ids ascending), no user rows loaded."""
     out: dict[int, list[int]] = {pid: [] for pid in patient_ids}
     if patient_ids:
-        links = select(PatientTherapist.patient_id, PatientTherapist.therapist_id).where(
-            PatientTherapist.patient_id.in_(patient_ids)
-        )
-        for pid, tid in db.execute(links.order_by(PatientTherapist.therapist_id)):
+        for pid, tid in db.execute(_THERAPISTS, {"ids": patient_ids}):
             out[pid].append(tid)
     return out
 
