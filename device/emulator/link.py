@@ -53,6 +53,11 @@ WATCHDOG_S: float = SupervisorLimits._field_defaults["watchdog_s"]
 # Ticks the simulated-time transport runs per call of the compiled loop: bounds how late (in
 # simulated time) a host write takes effect, 10 ms, at ~10 us per tick instead of ~60 us.
 SIM_CHUNK_TICKS = 10
+# The same for a transport paced to real time (``rate`` > 0): 25 ms, never more than a read
+# of the host waits for (the driver reads with a 20 ms timeout) and never past a telemetry
+# frame. A paced twin runs in the service process next to the sessions it serves: half the
+# calls of 10-tick chunks (~28 -> ~21 us per tick of four fingers on the 2-core test machine).
+SIM_PACED_CHUNK_TICKS = 25
 
 
 @dataclass

@@ -36,7 +36,7 @@ from serial.serialutil import (  # type: ignore[import-untyped]
     SerialException,
 )
 
-from device.emulator.link import SIM_CHUNK_TICKS, FirmwareLink
+from device.emulator.link import SIM_CHUNK_TICKS, SIM_PACED_CHUNK_TICKS, FirmwareLink
 
 _REGISTRY: dict[str, SimEndpoint] = {}
 _REGISTRY_LOCK = threading.Lock()
@@ -118,7 +118,8 @@ class SimEndpoint:
 
     def _step(self, max_ticks: int) -> int:
         """Run up to ``max_ticks`` (at most one chunk, never past a telemetry frame)."""
-        n = min(max_ticks, SIM_CHUNK_TICKS, self.link.ticks_to_telemetry())
+        chunk = SIM_PACED_CHUNK_TICKS if self.rate > 0 else SIM_CHUNK_TICKS
+        n = min(max_ticks, chunk, self.link.ticks_to_telemetry())
         self.link.advance(n, self.time_s)
         out = self.link.take_output()
         if self._plugged:
