@@ -51,6 +51,7 @@ APPROACH_SPEED_MM_S = 10.0
 STEP_S = 0.05
 SETTLE_TOLERANCE_MM = 0.3
 SETTLE_TIMEOUT_S = 15.0
+DECODE_LAG_S = 0.5  # at most this long past a hold window for its last frames (20 Hz nominal)
 ACK_TIMEOUT_S = 3.0
 RUN_TTL_S = 600.0  # an abandoned run releases its device after this long
 
@@ -149,7 +150,12 @@ def read_hold(dev: Device, channel: int, hold_s: float) -> Readings:
     got: list[HostSample] = []
     unsubscribe = dev.subscribe(got.append)
     try:
+        end = dev.now() + hold_s
         dev.sleep(hold_s)
+        # Frames of the window's end may still be in the driver (a loaded host decodes late;
+        # over sim:// the clock can run ahead of the reader): wait for them, briefly.
+        while (not got or got[-1].host_time_s < end) and dev.now() < end + DECODE_LAG_S:
+            dev.sleep(STEP_S)
     finally:
         unsubscribe()
     samples = [s.fingers[channel].raw for s in got]

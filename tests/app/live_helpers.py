@@ -1,4 +1,6 @@
-"""Live sessions for the service tests: a simulated-time device paced to real time."""
+"""Live sessions for the service tests: a simulated-time device paced to 4x real time (a
+start enters the finger into range and settles in simulated seconds: 0.6 s instead of 2.3 s
+of the test's time; the long ramp still runs for over a minute)."""
 
 from __future__ import annotations
 
@@ -13,18 +15,19 @@ from tests.app.conftest import World
 from tests.app.factories import ramp_protocol
 
 _names = itertools.count()
+SIM_RATE = 4
 # Long enough that a session started for a test is still running when the request arrives.
 LONG_RAMP = {**ramp_protocol(10.0, 30.0), "repetitions": 50}
 
 
 def sim_device(w: World, fingers: tuple[str, ...] = ("index", "middle", "ring", "little")) -> int:
-    """A device record on its own in-process simulated-time emulator, paced to real time."""
+    """A device record on its own in-process simulated-time emulator (4x real time)."""
     n = next(_names)
     with w.db() as db:
         d = Device(
             serial=f"SIM-{n}",
             fingers_fitted=list(fingers),
-            connection_url=f"sim://live-helper-{n}?rate=1",
+            connection_url=f"sim://live-helper-{n}?rate={SIM_RATE}",
         )
         db.add(d)
         db.commit()
