@@ -182,16 +182,20 @@ def live_status(
 
 
 @router.get("/{session_id}/summary", response_model=SessionSummary)
-def session_summary(
+async def session_summary(
     session_id: SessionId, patient: ReadablePatient, caller: CurrentCaller, db: Db
 ) -> SessionSummary:
     """The outcome measures: stored once the session has ended; before that, the measures
     of what has been stored so far."""
+    # On the event loop (one of the two most read endpoints: no worker-thread hop; see
+    # docs/service-design.md "API latency"): a lookup, the audit insert and its commit.
+    # Measures of a session not yet ended are computed from its samples in a worker thread.
     s = owned(db, TherapySession, session_id, patient, "session")
     audit.record_read(db, caller, "session_summary", s.id, patient.id)
     db.commit()
-    data = s.summary if s.state in TERMINAL and s.summary else summarize(db, s)
-    return SessionSummary.model_validate(data)
+    if s.state in TERMINAL and s.summary:
+        return SessionSummary.model_validate(s.summary)
+    return SessionSummary.model_validate(await run_in_threadpool(summarize, db, s))
 
 
 # --- the WebSocket stream -----------------------------------------------------------------------

@@ -53,7 +53,7 @@ _THERAPISTS = (
 
 
 @router.get("", response_model=Page[PatientOut])
-def list_patients(
+async def list_patients(
     caller: CurrentCaller,
     db: Db,
     page: Paging,
@@ -62,6 +62,8 @@ def list_patients(
     ] = None,
 ) -> Page[PatientOut]:
     """The patients the caller may see, by identifier."""
+    # On the event loop (the most read endpoint: no worker-thread hop; docs/service-design.md
+    # "API latency"): three indexed queries, the audit insert and its commit.
     params = {**viewer(caller.user), "like": f"%{(q or '').lower()}%"}
     rows, total = fetch_page_rows(db, _LIST[(caller.role, bool(q))], page, params)
     therapists = _therapist_ids(db, [r.id for r in rows])
