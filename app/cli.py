@@ -8,6 +8,7 @@ database, and prints the URL and the demo accounts. SQLite file under ``./var/``
 from __future__ import annotations
 
 import argparse
+import gc
 
 from sqlalchemy.engine import make_url
 
@@ -41,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {role:<10} {email}")
     base = f"http://{settings.host}:{settings.port}"
     print(f"serving on {base}  (API {base}/api/v1, docs {base}/docs)", flush=True)
+    freeze_startup_heap()
     # Live telemetry is small JSON at 20 Hz per viewer: per-message compression would cost
     # more CPU than it saves bytes on a clinic network.
     uvicorn.run(
@@ -51,6 +53,17 @@ def run(args: argparse.Namespace) -> int:
         ws_per_message_deflate=False,
     )
     return 0
+
+
+def freeze_startup_heap() -> None:
+    """Move every object alive now (the app, its routes and schemas, the ORM mapping, the
+    imported libraries) out of the cyclic collector's reach: they live as long as the
+    process. A full collection then walks only what came later; before, it walked them all
+    and stopped every thread of the service for 160-240 ms on the 2-core development
+    machine, as long as the board's 0.25 s heartbeat watchdog (all six boards of a
+    benchmark step tripped it at once). ``docs/service-design.md`` "Collector pauses"."""
+    gc.collect()
+    gc.freeze()
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
