@@ -1,6 +1,8 @@
-"""Live sessions for the service tests: a simulated-time device paced to 4x real time (a
-start enters the finger into range and settles in simulated seconds: 0.6 s instead of 2.3 s
-of the test's time; the long ramp still runs for over a minute)."""
+"""Live sessions for the service tests: a simulated-time device paced to real time.
+
+(Paced at 4x, a start took 0.6 s of test time instead of 2.3 s, but twice in about 300
+runs a calibration hold at 4x saw no telemetry frame at all within 0.7 s of simulated time;
+not explained yet, so the tests stay at 1x.)"""
 
 from __future__ import annotations
 
@@ -15,13 +17,13 @@ from tests.app.conftest import World
 from tests.app.factories import ramp_protocol
 
 _names = itertools.count()
-SIM_RATE = 4
+SIM_RATE = 1
 # Long enough that a session started for a test is still running when the request arrives.
 LONG_RAMP = {**ramp_protocol(10.0, 30.0), "repetitions": 50}
 
 
 def sim_device(w: World, fingers: tuple[str, ...] = ("index", "middle", "ring", "little")) -> int:
-    """A device record on its own in-process simulated-time emulator (4x real time)."""
+    """A device record on its own in-process simulated-time emulator, paced to real time."""
     n = next(_names)
     with w.db() as db:
         d = Device(
