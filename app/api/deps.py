@@ -7,7 +7,8 @@ The dependencies are ``async``: they run on the event loop, not each in a worker
 thread hop per dependency cost more CPU than the work itself: ``docs/service-design.md``
 "API latency"). What they do there is short and read-only: open the ORM session (no I/O
 until its first query), one indexed token lookup, one access-checked patient lookup.
-Handlers stay synchronous (one worker thread each) and do the writes.
+Handlers stay synchronous (one worker thread each), except the two most read ones (the
+patient list and a session's summary), which are ``async`` too.
 """
 
 from __future__ import annotations

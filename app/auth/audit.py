@@ -81,20 +81,28 @@ def record_read(
 ) -> None:
     """One READ entry for one resource shown to ``caller``, inserted now (Core, built once:
     the hot read paths; committed with the request like :func:`record`)."""
-    db.execute(
-        _INSERT_EVENT,
-        {
-            "occurred_at": utcnow(),
-            "actor_user_id": caller.id,
-            "actor_role": caller.role,
-            "action": AuditAction.READ,
-            "resource_type": resource_type,
-            "resource_id": str(resource_id),
-            "patient_id": patient_id,
-            "client": caller.client,
-            "detail": {},
-        },
-    )
+    db.execute(_INSERT_EVENT, _read_event(caller, resource_type, str(resource_id), patient_id, {}))
+
+
+def _read_event(
+    caller: Caller,
+    resource_type: str,
+    resource_id: str | None,
+    patient_id: int | None,
+    detail: dict[str, Any],
+) -> dict[str, Any]:
+    """The columns of a READ entry by ``caller``, now (for :data:`_INSERT_EVENT`)."""
+    return {
+        "occurred_at": utcnow(),
+        "actor_user_id": caller.id,
+        "actor_role": caller.role,
+        "action": AuditAction.READ,
+        "resource_type": resource_type,
+        "resource_id": resource_id,
+        "patient_id": patient_id,
+        "client": caller.client,
+        "detail": detail,
+    }
 
 
 def record_reads(
@@ -113,17 +121,13 @@ def record_reads(
     if not rows:
         return
     patient_ids = sorted({pid for _, pid in rows if pid is not None})
-    event = {
-        "occurred_at": utcnow(),
-        "actor_user_id": caller.id,
-        "actor_role": caller.role,
-        "action": AuditAction.READ,
-        "resource_type": resource_type,
-        "resource_id": None,
-        "patient_id": patient_ids[0] if len(patient_ids) == 1 else None,
-        "client": caller.client,
-        "detail": {"ids": [rid for rid, _ in rows]},
-    }
+    event = _read_event(
+        caller,
+        resource_type,
+        None,
+        patient_ids[0] if len(patient_ids) == 1 else None,
+        {"ids": [rid for rid, _ in rows]},
+    )
     event_id = db.execute(_INSERT_EVENT, event).scalar_one()
     if len(patient_ids) > 1:
         db.execute(_INSERT_LINKS, {"event_id": event_id, "ids": patient_ids})

@@ -51,14 +51,13 @@ class PatientOut(Out):
     updated_at: datetime
 
     @classmethod
-    def of(cls, p: Patient, therapist_ids: list[int] | None = None) -> PatientOut:
-        """``p`` as output; ``therapist_ids`` when already fetched (else from ``p``)."""
+    def of(cls, p: Patient) -> PatientOut:
+        """``p`` as output (its therapists' ids from ``p``; the list builds its items from
+        columns, ``app/api/routes/patients.py``)."""
         return cls.model_validate(
             {
                 **{k: getattr(p, k) for k in cls.model_fields if k != "therapist_ids"},
-                "therapist_ids": (
-                    [t.id for t in p.therapists] if therapist_ids is None else therapist_ids
-                ),
+                "therapist_ids": [t.id for t in p.therapists],
             }
         )
 
