@@ -158,3 +158,22 @@ def test_who_read_a_patient_when_includes_the_list_reads_that_showed_it(world: W
             (w.users["other_therapist"].id, 1),
             (w.users["therapist"].id, 1),
         ]
+
+
+def test_a_session_summary_read_is_one_read_entry_naming_the_session(world: World):
+    from app.db.models import TherapySession
+    from tests.app.factories import ramp_protocol
+
+    with world.db() as db:
+        s = TherapySession(patient_id=world.patient_id, protocol=ramp_protocol())
+        db.add(s)
+        db.commit()
+        sid = s.id
+    before = _last_id(world)
+    url = f"/api/v1/patients/{world.patient_id}/sessions/{sid}/summary"
+    r = world.client.get(url, headers=world.headers("therapist"))
+    assert r.status_code == 200, r.text
+    [entry] = _entries_after(world, before)
+    assert (entry.action, entry.resource_type, entry.resource_id, entry.patient_id) == (
+        AuditAction.READ, "session_summary", str(sid), world.patient_id)  # fmt: skip
+    assert entry.actor_user_id == world.users["therapist"].id and entry.detail == {}
