@@ -55,6 +55,7 @@ class Viewer:
         self.unreported_drops = 0
         self.sent = 0
         self.overflowed = False
+        self.answers_owed = 0  # requests of this viewer not yet answered (see expect_answer)
         self.wake = asyncio.Event()
 
     def take(self) -> list[str]:
@@ -114,9 +115,18 @@ class Broadcaster:
                     v.events.append(text)
             self._schedule_wake()
 
-    def send_to(self, viewer: Viewer, text: str) -> None:
-        """Queue a message for one viewer only (an answer to something it sent)."""
+    def expect_answer(self, viewer: Viewer) -> None:
+        """``viewer`` sent a request whose answer :meth:`answer` will queue: its stream does
+        not end before that answer is sent, even if the session ends meanwhile (an emergency
+        stop ends the session before its own result is known)."""
         with self._lock:
+            viewer.answers_owed += 1
+
+    def answer(self, viewer: Viewer, text: str) -> None:
+        """Queue a message for one viewer only: the answer to a request announced with
+        :meth:`expect_answer`."""
+        with self._lock:
+            viewer.answers_owed = max(0, viewer.answers_owed - 1)
             viewer.events.append(text)
             self._schedule_wake()
 
@@ -182,7 +192,8 @@ class Broadcaster:
                     return "overflowed"
                 if closed:
                     with self._lock:
-                        if not viewer.events and not viewer.telemetry:
+                        idle = not viewer.events and not viewer.telemetry
+                        if idle and not viewer.answers_owed:
                             return "ended"
         finally:
             self.remove_viewer(viewer)

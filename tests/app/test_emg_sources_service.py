@@ -192,8 +192,10 @@ def test_a_replayed_recording_drives_each_finger_when_its_muscle_fired(tmp_path)
 
 
 class Outlet:
-    """A real LSL outlet (8 channels, 200 Hz) that streams :func:`exercise_signal` in real
-    time once the session's inlet has connected, then rest noise until stopped."""
+    """A real LSL outlet (8 channels, 200 Hz) that streams rest noise in real time once the
+    session's inlet has connected, :func:`exercise_signal` from :meth:`go` on (call it when
+    the session has started: the service opens its inlet before the session's clock starts,
+    a setup time that varies with the machine's load), then rest noise until stopped."""
 
     def __init__(self, name: str, channels: int = 8) -> None:
         info = pylsl.StreamInfo(name, "EMG", channels, 200.0, pylsl.cf_float32, name)
@@ -201,9 +203,17 @@ class Outlet:
         x = exercise_signal()
         self.x = x[:, :channels]
         self.stop = threading.Event()
-        self.pushed = 0
+        self.pushed = 0  # samples, rest before go() included
+        self.exercise_from: int | None = None  # the sample index go() started the exercise at
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
+
+    def go(self) -> None:
+        """Start the exercise's schedule now (session time 0 of :data:`SCHEDULE`)."""
+        self.exercise_from = self.pushed
+
+    def exercise_samples(self) -> int:
+        return 0 if self.exercise_from is None else self.pushed - self.exercise_from
 
     def _run(self) -> None:
         while not self.outlet.have_consumers():
@@ -215,7 +225,9 @@ class Outlet:
             due = int((pylsl.local_clock() - t0) * 200.0)
             while self.pushed < due:
                 k = self.pushed
-                row = self.x[k] if k < len(self.x) else rest[k % len(rest)]
+                start = self.exercise_from
+                j = k - start if start is not None else -1
+                row = self.x[j] if 0 <= j < len(self.x) else rest[k % len(rest)]
                 self.outlet.push_sample(row.astype(np.float32).tolist(), t0 + k / 200.0)
                 self.pushed += 1
             time.sleep(0.01)
@@ -234,9 +246,11 @@ def test_a_live_lsl_stream_drives_each_finger_when_its_muscle_fires(tmp_path):
             sid = svc.session(svc.device("emulator://"))  # the real-time board, real clock
             r = svc.start(sid)
             assert r.status_code == 200, r.text
+            outlet.go()  # the patient starts the exercise when the session has started
             s = svc.wait_end(sid)
             assert s["state"] == "completed", s["abort_reason"]
-            assert outlet.pushed >= 200 * SESSION_S * 0.9  # the session read the stream live
+            # the session read the stream live
+            assert outlet.exercise_samples() >= 200 * SESSION_S * 0.9
             assert_fingers_follow_the_emg(*svc.strokes(sid))
     finally:
         outlet.close()

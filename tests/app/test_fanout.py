@@ -113,10 +113,32 @@ def test_an_answer_goes_to_one_viewer_only():
         va, vc = b.add_viewer(), b.add_viewer()
         tasks = [asyncio.create_task(b.serve(va, a.send)),
                  asyncio.create_task(b.serve(vc, c.send))]  # fmt: skip
-        b.send_to(va, '{"type": "estop_result"}')
+        b.expect_answer(va)
+        b.answer(va, '{"type": "estop_result"}')
         await settle()
         assert a.sent == ['{"type": "estop_result"}'] and c.sent == []
         b.close()
         await asyncio.gather(*tasks)
+
+    asyncio.run(main())
+
+
+def test_a_stream_ends_only_after_the_answer_it_is_owed_even_if_the_session_ended_first():
+    """An emergency stop ends the session (the broadcaster closes) before the stop's own
+    result is known: the viewer that asked still gets the result, then its stream ends."""
+
+    async def main() -> None:
+        b = Broadcaster(asyncio.get_running_loop())
+        sink = Sink()
+        v = b.add_viewer()
+        b.expect_answer(v)
+        served = asyncio.create_task(b.serve(v, sink.send))
+        b.publish_event('{"type": "event", "state": "aborted"}')
+        b.close()
+        await settle()
+        assert not served.done() and sink.sent == ['{"type": "event", "state": "aborted"}']
+        b.answer(v, '{"type": "estop_result"}')
+        assert await asyncio.wait_for(served, 1.0) == "ended"
+        assert sink.sent[-1] == '{"type": "estop_result"}'
 
     asyncio.run(main())

@@ -307,8 +307,9 @@ async def _receive(
         except (WebSocketDisconnect, RuntimeError):
             return
         if isinstance(msg, dict) and msg.get("type") == "estop":
+            broadcaster.expect_answer(viewer)  # the stop ends the session before it returns
             result = await run_in_threadpool(_ws_estop, ws, manager, session_id, user_id)
-            broadcaster.send_to(viewer, json.dumps({"type": "estop_result", **result}))
+            broadcaster.answer(viewer, json.dumps({"type": "estop_result", **result}))
 
 
 def _ws_estop(ws: WebSocket, manager: SessionManager, session_id: int, user_id: int) -> dict:
