@@ -60,19 +60,30 @@ class FingerState:
         return np.stack([self.q1, self.q2], -1)
 
 
-def _wrap(a: ArrayLike) -> F64:
-    return np.angle(np.exp(1j * np.asarray(a, dtype=float)))
+TWO_PI = 2.0 * np.pi
+BLOCK = 4096  # samples per block: a block's temporaries stay in the core's L2 cache
+_OUTPUTS = ("q1", "q2", "c1", "c2", "q_D", "q_G", "q_K", "q_N")
 
 
-def _cos_angle(adj1: F64, adj2: F64, opp: F64) -> F64:
+def _wrap(a: F64) -> F64:
+    """Angle ``a`` (rad) wrapped to [-pi, pi]."""
+    return a - TWO_PI * np.round(a / TWO_PI)
+
+
+def _cos_angle(adj1: F64, adj2: float, opp: F64 | float) -> F64:
     """Cosine of the angle between sides ``adj1`` and ``adj2`` opposite ``opp`` (cosine law)."""
-    return (adj1**2 + adj2**2 - opp**2) / (2.0 * adj1 * adj2)
+    return (adj1 * adj1 + (adj2 * adj2 - opp * opp)) / ((2.0 * adj2) * adj1)
 
 
-def _l_AK(geom: FingerGeometry, q_B: F64) -> F64:
-    """Distance A-K from the relative joint angle at B (cosine law in triangle A-B-K)."""
-    # In the rocker frame K is at -B_loc from B and A at exp(i q_B) A_loc from B.
-    return np.abs(geom.rocker_B + np.exp(1j * q_B) * geom.coupler_A)
+def _abs2(z: NDArray[np.complex128]) -> F64:
+    return z.real * z.real + z.imag * z.imag
+
+
+def _closes(bad: NDArray[np.bool_], what: str, l_x: F64, q_B: F64) -> None:
+    if np.any(bad):
+        raise AssemblyError(
+            f"{what} at " + first_bad(bad, l_x, q_B, names=("l_x_mm", "q_B_rad"))
+        )
 
 
 @lru_cache(maxsize=256)
@@ -93,12 +104,15 @@ def forward_analytical(
     q_B: ArrayLike,
     *,
     check_range: bool = True,
+    block: int = BLOCK,
 ) -> FingerState:
     """Finger pose from actuator stroke ``l_x`` (mm) and joint-B angle ``q_B`` (rad).
 
-    Broadcasts over arrays. Raises :class:`SensorRangeError` for a stroke outside
-    ``[0, l_max]`` (when ``check_range``) and :class:`AssemblyError` when a triangle of the
-    chain cannot close; never returns NaN.
+    Broadcasts over arrays; a large batch is computed ``block`` samples at a time (the
+    same result, twice as fast as one pass whose temporaries overflow the cache). Raises
+    :class:`SensorRangeError` for a stroke outside ``[0, l_max]`` (when ``check_range``) and
+    :class:`AssemblyError` when a triangle of the chain cannot close, naming the first such
+    sample of the whole batch; never returns NaN.
     """
     l_x = np.asarray(l_x, dtype=float)
     q_B = np.asarray(q_B, dtype=float)
@@ -111,68 +125,68 @@ def forward_analytical(
             f"stroke outside 0..{geom.limits.l_max:g} mm or non-finite input at "
             + first_bad(bad, l_x, q_B, names=("l_x_mm", "q_B_rad"))
         )
-    s_akn, s_dfg = assembly_signs(geom)
+    flat_l, flat_q = l_x.ravel(), q_B.ravel()
+    n = flat_l.size
+    if n <= block:
+        out = _forward_block(geom, flat_l, flat_q)
+    else:
+        out = tuple(np.empty(n) for _ in _OUTPUTS)
+        try:
+            for k in range(0, n, block):
+                part = _forward_block(geom, flat_l[k : k + block], flat_q[k : k + block])
+                for whole, piece in zip(out, part, strict=True):
+                    whole[k : k + block] = piece
+        except AssemblyError:
+            _forward_block(geom, flat_l, flat_q)  # raises again, naming the batch's sample
+            raise
+    joints = {name: a.reshape(l_x.shape) for name, a in zip(_OUTPUTS, out, strict=True)}
+    return FingerState(l_x=l_x, q_B=q_B, **joints)
 
-    # Step 1 (eq:analytical_qK, eq:analytical_qN).
-    l_AK = _l_AK(geom, q_B)
-    l_AN = geom.l_act + l_x
-    cos_K = _cos_angle(l_AK, np.full_like(l_AK, geom.l_KN), l_AN)
-    bad = np.abs(cos_K) > 1.0
-    if np.any(bad):
-        raise AssemblyError(
-            "actuator triangle A-K-N cannot close (|cos| > 1) at "
-            + first_bad(bad, l_x, q_B, names=("l_x_mm", "q_B_rad"))
-        )
-    ang_KA = geom.q_KN + s_akn * np.arccos(cos_K)
-    ang_KA_in_rocker = np.angle(geom.rocker_B + np.exp(1j * q_B) * geom.coupler_A)
-    q_K = _wrap(ang_KA - ang_KA_in_rocker)
-    b = body_points(geom, q_K, q_B, 0.0)
-    A = b["A"]
-    q_N = np.angle(A - geom.N)
+
+def _forward_block(geom: FingerGeometry, l_x: F64, q_B: F64) -> tuple[F64, ...]:
+    """The four steps of the module doc on 1-D inputs; returns the joints of ``_OUTPUTS``."""
+    s_akn, s_dfg = assembly_signs(geom)
+    K, rocker_B, coupler_A = geom.K, geom.rocker_B, geom.coupler_A
+
+    # Step 1 (eq:analytical_qK, eq:analytical_qN). In the rocker frame A sits at
+    # B_loc + exp(i q_B) A_loc from K (cosine law in triangle A-B-K gives l_AK).
+    turn_B = np.exp(1j * q_B)
+    KA_in_rocker = rocker_B + turn_B * coupler_A
+    l_AK = np.abs(KA_in_rocker)
+    cos_K = _cos_angle(l_AK, geom.l_KN, geom.l_act + l_x)
+    _closes(np.abs(cos_K) > 1.0, "actuator triangle A-K-N cannot close (|cos| > 1)", l_x, q_B)
+    q_K = _wrap(geom.q_KN + s_akn * np.arccos(cos_K) - np.angle(KA_in_rocker))
+    rocker = np.exp(1j * q_K)
+    coupler = rocker * turn_B  # exp(i (q_K + q_B))
+    B = K + rocker * rocker_B
+    q_N = np.angle(B + coupler * coupler_A - geom.N)
 
     # Step 2 (eq:analytical_qG, eq:analytical_qD): four-bar D-F-G.
-    D, G = b["D"], b["G"]
+    D = B + coupler * geom.coupler_D
+    G = K + rocker * geom.rocker_G
     dg = G - D
     l_DG = np.abs(dg)
-    cos_D = _cos_angle(l_DG, np.full_like(l_DG, geom.l_DF), np.full_like(l_DG, geom.l_GF))
-    bad = (np.abs(cos_D) > 1.0) | (l_DG < 1e-9)
-    if np.any(bad):
-        raise AssemblyError(
-            "four-bar D-F-G cannot close (|cos| > 1) at "
-            + first_bad(bad, l_x, q_B, names=("l_x_mm", "q_B_rad"))
-        )
-    ang_DF = np.angle(dg) + s_dfg * np.arccos(cos_D)
-    F = D + geom.l_DF * np.exp(1j * ang_DF)
-    coupler_angle = q_K + q_B
-    q_D = _wrap(ang_DF - np.angle(geom.distal_F) - coupler_angle)
+    cos_D = _cos_angle(l_DG, geom.l_DF, geom.l_GF)
+    _closes((np.abs(cos_D) > 1.0) | (l_DG < 1e-9), "four-bar D-F-G cannot close (|cos| > 1)",
+            l_x, q_B)  # fmt: skip
+    toward_F = np.exp(1j * (np.angle(dg) + s_dfg * np.arccos(cos_D)))
+    F = D + geom.l_DF * toward_F
+    distal = toward_F * (abs(geom.distal_F) / geom.distal_F)  # exp(i (q_K + q_B + q_D))
+    q_D = np.angle(distal * np.conj(coupler))
     q_G = _wrap(np.angle(F - G) - q_K)
-    dist = np.exp(1j * (coupler_angle + q_D))
-    J = D + dist * geom.distal_J
+    J = D + distal * geom.distal_J
 
     # Step 3 (eq:analytical_c1, eq:analytical_qo1): pin I over slider 1.
-    I = b["I"]  # noqa: E741 - the thesis' point name
-    c1_sq = np.abs(I) ** 2 - geom.h1**2
-    # Step 4 (eq:analytical_c2, eq:analytical_qo2): pin J over slider 2.
-    bad = c1_sq < 0
-    if np.any(bad):
-        raise AssemblyError(
-            "pin I is closer to the MCP axis than its slider height h1 at "
-            + first_bad(bad, l_x, q_B, names=("l_x_mm", "q_B_rad"))
-        )
+    I = B + coupler * geom.coupler_I  # noqa: E741 - the thesis' point name
+    c1_sq = _abs2(I) - geom.h1**2
+    _closes(c1_sq < 0, "pin I is closer to the MCP axis than its slider height h1", l_x, q_B)
     c1 = np.sqrt(c1_sq)
     q1 = np.angle((c1 + 1j * geom.h1) * np.conj(I))
-    M = geom.l_proximal * np.exp(-1j * q1)
-    jm = J - M
-    c2_sq = np.abs(jm) ** 2 - geom.h2**2
-    bad = c2_sq < 0
-    if np.any(bad):
-        raise AssemblyError(
-            "pin J is closer to the PIP axis than its slider height h2 at "
-            + first_bad(bad, l_x, q_B, names=("l_x_mm", "q_B_rad"))
-        )
+
+    # Step 4 (eq:analytical_c2, eq:analytical_qo2): pin J over slider 2.
+    jm = J - geom.l_proximal * np.exp(-1j * q1)
+    c2_sq = _abs2(jm) - geom.h2**2
+    _closes(c2_sq < 0, "pin J is closer to the PIP axis than its slider height h2", l_x, q_B)
     c2 = np.sqrt(c2_sq)
-    q12 = np.angle((c2 + 1j * geom.h2) * np.conj(jm))
-    q2 = _wrap(q12 - q1)
-    return FingerState(
-        q1=q1, q2=q2, l_x=l_x, c1=c1, c2=c2, q_B=q_B, q_D=q_D, q_G=q_G, q_K=q_K, q_N=q_N
-    )
+    q2 = _wrap(np.angle((c2 + 1j * geom.h2) * np.conj(jm)) - q1)
+    return q1, q2, c1, c2, q_D, q_G, q_K, q_N

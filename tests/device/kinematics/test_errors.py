@@ -62,3 +62,22 @@ def test_calibration_refuses_impossible_stop(index, index_grid_state):
     s = index_grid_state
     with pytest.raises(AssemblyError, match="slider 2"):
         calibrate_proximal(index, s.l_x[40, 40], s.q_B[40, 40], c2=500.0)
+
+
+def test_a_large_batch_is_computed_in_blocks_with_the_same_result_and_whole_batch_errors(
+    index, index_grid_state
+):
+    """Blocks of the batch give the one-pass answer exactly; an assembly failure in a later
+    block names the sample's index in the whole batch and the count over the whole batch."""
+    s = index_grid_state  # 81 x 91 = 7371 samples, two blocks of 4096
+    one_pass = forward_analytical(index, s.l_x, s.q_B, block=s.l_x.size)
+    blocked = forward_analytical(index, s.l_x, s.q_B, block=4096)
+    for name in one_pass.__dataclass_fields__:
+        assert getattr(blocked, name).shape == (81, 91)
+        np.testing.assert_array_equal(getattr(blocked, name), getattr(one_pass, name))
+    np.testing.assert_allclose(blocked.q1, np.radians(np.arange(81.0))[:, None] + 0 * s.q1,
+                               atol=1e-9)  # fmt: skip
+    q_B = s.q_B.ravel().copy()
+    q_B[[5000, 6000]] = 1.0  # out of the working range: the actuator triangle cannot close
+    with pytest.raises(AssemblyError, match=r"sample 5000 \(.*2 of 7371 samples affected"):
+        forward_analytical(index, s.l_x.ravel(), q_B, block=4096)
