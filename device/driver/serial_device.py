@@ -31,7 +31,9 @@ from __future__ import annotations
 
 import contextlib
 import itertools
+import os
 import queue
+import select
 import threading
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
@@ -98,6 +100,19 @@ if "device.emulator" not in serial.protocol_handler_packages:
     serial.protocol_handler_packages.append("device.emulator")
 
 _T = TypeVar("_T")
+READ_CHUNK_BYTES = 65536  # one read takes everything a backlog holds (frames are < 200 B)
+
+
+def _file_descriptor(port: Any) -> int | None:
+    """The port's file descriptor if it has one (pyserial's ``fileno``), else ``None``."""
+    fileno = getattr(port, "fileno", None)
+    if fileno is None:
+        return None
+    try:
+        fd = fileno()
+    except (AttributeError, OSError, ValueError, serial.SerialException):
+        return None
+    return fd if isinstance(fd, int) and fd >= 0 else None
 
 
 @dataclass
@@ -149,6 +164,7 @@ class SerialDevice(Device):
         self._retries = retries
         self._reconnect_period = reconnect_period_s
         self._read_timeout = read_timeout_s
+        self._port_fd: int | None = None
         self._clock: Clock = WallClock()
 
         self._port: Any = None  # serial.SerialBase while open
@@ -504,6 +520,7 @@ class SerialDevice(Device):
             self._inline_writes = True
         self._decoder.reset()
         self._rx_seq.reset()
+        self._port_fd = _file_descriptor(port)
         with self._port_lock:
             self._port = port
             self._write_error = None
@@ -588,11 +605,7 @@ class SerialDevice(Device):
                 self._reconnect_attempt()
                 continue
             try:
-                data = port.read(1)
-                if data:
-                    waiting = port.in_waiting
-                    if waiting:
-                        data += port.read(waiting)
+                data = self._read_chunk(port)
             except (serial.SerialException, OSError) as err:
                 self._link_lost(f"read failed: {err}")
                 continue
@@ -601,7 +614,40 @@ class SerialDevice(Device):
             if data:
                 for frame in self._decoder.feed(data):
                     self._on_frame(frame, now)
+                    # alive per frame handled: one read may bring a backlog of frames, and
+                    # slow sample callbacks on a few of them are progress, not a hang
+                    self._reader_alive = now = self._clock.now()
             self._housekeeping(now)
+
+    def _read_chunk(self, port: Any) -> bytes:
+        """What has arrived, waiting up to the read timeout for the first byte.
+
+        A port with a file descriptor (a serial device, a pseudo-terminal, a ``socket://``
+        connection) is read with one ``select`` and one ``os.read`` of everything available:
+        two releases of the interpreter lock per wake-up. pyserial's ``read(1)``,
+        ``in_waiting`` and ``read(n)`` take five, and under a busy service each re-acquisition
+        of the lock waits up to its switch interval, which starved the reader (see
+        docs/service-design.md, "Link readers under load"). Ports without one (``sim://``,
+        ``loop://``) are read through pyserial.
+        """
+        fd = self._port_fd
+        if fd is None:
+            data = port.read(1)
+            if data:
+                waiting = port.in_waiting
+                if waiting:
+                    data += port.read(waiting)
+            return bytes(data)
+        ready, _, _ = select.select([fd], [], [], self._read_timeout)
+        if not ready:
+            return b""
+        try:
+            data = os.read(fd, READ_CHUNK_BYTES)
+        except BlockingIOError:
+            return b""
+        if not data:  # readable but nothing to read: the other end has gone
+            raise serial.SerialException("the port reports data but returned none (disconnected)")
+        return data
 
     def _reconnect_attempt(self) -> None:
         self._clock.sleep(self._reconnect_period)
