@@ -641,10 +641,13 @@ class SerialDevice(Device):
         ready, _, _ = select.select([fd], [], [], self._read_timeout)
         if not ready:
             return b""
-        try:
-            data = os.read(fd, READ_CHUNK_BYTES)
-        except BlockingIOError:
-            return b""
+        with self._port_lock:  # a port closed meanwhile (its fd maybe reused) is not read
+            if self._port is not port:
+                return b""
+            try:
+                data = os.read(fd, READ_CHUNK_BYTES)
+            except BlockingIOError:
+                return b""
         if not data:  # readable but nothing to read: the other end has gone
             raise serial.SerialException("the port reports data but returned none (disconnected)")
         return data
