@@ -13,14 +13,14 @@ only what the current module allocated.
 
 from __future__ import annotations
 
-import gc
 from collections.abc import Iterator
 
 import pytest
 
+from app.cli import freeze_startup_heap
+
 
 @pytest.fixture(scope="module", autouse=True)
 def _freeze_heap_per_module() -> Iterator[None]:
-    gc.collect()
-    gc.freeze()
+    freeze_startup_heap()
     yield
