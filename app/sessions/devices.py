@@ -142,6 +142,14 @@ def warm_emulator() -> None:
         warm_up()
 
 
+# The service takes telemetry through the driver's callbacks (runner, calibration) and its
+# ``latest()``; nothing drains the driver's sample buffer. A full default buffer (2000
+# samples, 14 collector-tracked objects each) per connected device is what made the
+# interpreter's full collections long enough to stop the heartbeat thread past the board's
+# 0.25 s watchdog at 20 devices (docs/service-design.md, "Collector pauses (session 5)").
+SAMPLE_BUFFER = 20  # samples (1 s at 20 Hz), kept for diagnostics only
+
+
 def open_device(url: str, baudrate: int = 115200) -> tuple[Device, EmulatedBoard | None]:
     """Connect to the device at ``url`` (starting an in-process emulator for emulator://)."""
     board = None
@@ -149,7 +157,7 @@ def open_device(url: str, baudrate: int = 115200) -> tuple[Device, EmulatedBoard
     if url.startswith(f"{EMULATOR_SCHEME}:"):
         board = EmulatedBoard(parse_emulator_url(url))
         target = board.endpoint
-    device = SerialDevice(target, baudrate=baudrate)
+    device = SerialDevice(target, baudrate=baudrate, buffer_size=SAMPLE_BUFFER)
     try:
         device.connect(timeout_s=CONNECT_TIMEOUT_S)
     except ConnectError:

@@ -95,3 +95,25 @@ def test_a_kept_device_whose_link_dropped_is_handed_out_once_it_is_back(monkeypa
         assert 2.9 < time.monotonic() - t0 < 4.5 and conn.holder is None  # lease released
     finally:
         hub.close()
+
+
+def test_a_streaming_device_holds_only_a_few_samples_in_the_service():
+    """The service reads telemetry through callbacks; the driver keeps only the last
+    ``SAMPLE_BUFFER`` samples, so many connected devices do not fill the interpreter's heap
+    (whose full collections stop the heartbeat thread for as long as they take)."""
+    import gc
+
+    from device.driver.serial_device import HostSample
+
+    hub = DeviceHub()
+    try:
+        conn = hub.acquire(4, "sim://hub-heap?rate=4", 115200, "x")
+        deadline = time.monotonic() + 20.0
+        while conn.device.stats.telemetry_rx < 5 * devices.SAMPLE_BUFFER:
+            assert time.monotonic() < deadline, "the device did not stream"
+            time.sleep(0.05)
+        gc.collect()
+        alive = sum(isinstance(o, HostSample) for o in gc.get_objects())
+        assert alive <= devices.SAMPLE_BUFFER + 2
+    finally:
+        hub.close()
