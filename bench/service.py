@@ -110,10 +110,12 @@ class Service:
         self.base = f"http://127.0.0.1:{self.port}/api/v1"
         env = {**os.environ, "PYTHONUNBUFFERED": "1", "EXOHAND_ARGON2_TIME_COST": "1",
                "EXOHAND_ARGON2_MEMORY_COST_KIB": "8", "EXOHAND_WARM_EMULATOR": "false"}  # fmt: skip
+        self.log_path = Path(folder) / "service.log"
+        self._log = open(self.log_path, "w")  # noqa: SIM115 (closed in close())
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "app.entry", "serve", "--port", str(self.port),
              "--database-url", f"sqlite:///{folder}/service.db", "--log-level", "warning"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
+            stdout=subprocess.DEVNULL, stderr=self._log, env=env,
             preexec_fn=die_with_parent,
         )  # fmt: skip
         deadline = time.monotonic() + 90.0
@@ -134,12 +136,17 @@ class Service:
         r.raise_for_status()  # fmt: skip
         return str(r.json()["access_token"])
 
+    def log_tail(self, lines: int = 40) -> str:
+        """The end of the service's log (warnings and errors), for a failed request."""
+        return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
+
     def close(self) -> None:
         self.proc.terminate()
         try:
             self.proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
             self.proc.kill()
+        self._log.close()
 
 
 def check(r: httpx.Response, status: int = 200) -> dict:
@@ -393,6 +400,9 @@ def run_ladder(clinic: Clinic, ladder: list[int], window_s: float, kind: str) ->
     for k, n in enumerate(ladder):
         r = measure_sessions(clinic, n, window_s, ladder[min(k + 1, len(ladder) - 1)], kind)
         rows.append(r)
+        print(f"[{kind}] N={n}: p99 {r['p99_ms']:.1f} ms, "
+              f"{100 * r['messages'] / r['expected']:.1f} % delivered", file=sys.stderr,
+              flush=True)  # fmt: skip
         if not passed_row(r):
             break
         best = n
@@ -583,6 +593,9 @@ def main() -> None:
             board_rss = clinic.boards.rss_mb() / max(1, len(clinic.boards.endpoints))
             clinic.new_boards()  # no board process during the sim:// ladder
             best_sim, sim_rows = run_ladder(clinic, sim_ladder, window_s, "sim")
+        except Exception:
+            print(f"the service's log ends with:\n{svc.log_tail()}", file=sys.stderr)
+            raise
         finally:
             svc.close()
             clinic.boards.close()

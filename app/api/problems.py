@@ -6,6 +6,7 @@ validation problems, ``errors``: one entry per offending field with its location
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping, Sequence
 from http import HTTPStatus
 from typing import Any
@@ -14,12 +15,17 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
+from sqlalchemy.exc import OperationalError
+from sqlalchemy.exc import TimeoutError as PoolTimeoutError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.db.enums import Finger, ProtocolKind, Trajectory
 
 PROBLEM_MEDIA_TYPE = "application/problem+json"
 PROBLEM_URN = "urn:exohand:problem:"
+DATABASE_RETRY_AFTER_S = 2
+
+log = logging.getLogger(__name__)
 
 
 class FieldError(BaseModel):
@@ -145,11 +151,39 @@ async def _validation_handler(request: Request, exc: RequestValidationError) -> 
     return _response(problem, request, None)
 
 
+async def _database_handler(request: Request, exc: Exception) -> JSONResponse:
+    """503 when the database cannot serve the request now: every pooled connection stayed
+    busy for the pool's timeout (an overloaded service), or the server or file is
+    unreachable or locked. Nothing of the request was committed; the client may retry."""
+    log.warning("%s %s: database unavailable: %s", request.method, request.url.path, exc)
+    busy = isinstance(exc, PoolTimeoutError)
+    problem = Problem(
+        type=PROBLEM_URN + "database-unavailable",
+        title="Database unavailable",
+        status=503,
+        detail=("the service is overloaded: no database connection became free in time"
+                if busy else "the database could not be reached or is locked")
+        + "; nothing was changed, retry later",
+    )  # fmt: skip
+    return _response(problem, request, {"Retry-After": str(DATABASE_RETRY_AFTER_S)})
+
+
+async def _unexpected_handler(request: Request, exc: Exception) -> JSONResponse:
+    """500 as a problem document (the error is logged with its traceback, not shown)."""
+    log.error("%s %s failed", request.method, request.url.path, exc_info=exc)
+    problem = Problem(title="Internal server error", status=500,
+                      detail="the service failed to answer; the error is logged")  # fmt: skip
+    return _response(problem, request, None)
+
+
 def install(app: FastAPI) -> None:
     """Register the handlers that turn every error into a problem document."""
     app.add_exception_handler(ProblemError, _problem_handler)  # type: ignore[arg-type]
     app.add_exception_handler(StarletteHTTPException, _http_handler)  # type: ignore[arg-type]
     app.add_exception_handler(RequestValidationError, _validation_handler)  # type: ignore[arg-type]
+    app.add_exception_handler(PoolTimeoutError, _database_handler)
+    app.add_exception_handler(OperationalError, _database_handler)
+    app.add_exception_handler(Exception, _unexpected_handler)
 
 
 _PROBLEM_TEXT = {
@@ -158,6 +192,7 @@ _PROBLEM_TEXT = {
     404: "Not found or not visible to the caller",
     409: "Conflicts with the current state",
     422: "Invalid fields (listed in errors)",
+    503: "Database unavailable or overloaded; nothing changed, retry after Retry-After s",
 }
 
 

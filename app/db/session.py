@@ -126,18 +126,21 @@ def ensure_database_folder(database_url: str) -> None:
         Path(url.database).parent.mkdir(parents=True, exist_ok=True)
 
 
-def make_engine(database_url: str) -> Engine:
-    """An engine for ``database_url`` (SQLite file or PostgreSQL); connects lazily."""
+def make_engine(database_url: str, **pool_options: Any) -> Engine:
+    """An engine for ``database_url`` (SQLite file or PostgreSQL); connects lazily.
+    ``pool_options`` (``pool_size``, ``max_overflow``, ``pool_timeout`` s) go to the pool."""
     url = make_url(database_url)
     if url.get_backend_name() == "sqlite":
         engine = create_engine(
-            url, connect_args={"check_same_thread": False, "factory": _WriterConnection}
+            url,
+            connect_args={"check_same_thread": False, "factory": _WriterConnection},
+            **pool_options,
         )
         lock = _writer_lock(url.database or "")
         event.listen(engine, "connect", lambda conn, _rec: _bind_writer_lock(conn, lock))
         event.listen(engine, "connect", _sqlite_pragmas)
         return engine
-    return create_engine(url, pool_pre_ping=True)
+    return create_engine(url, pool_pre_ping=True, **pool_options)
 
 
 def make_session_factory(engine: Engine) -> sessionmaker[Session]:

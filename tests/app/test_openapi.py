@@ -27,9 +27,9 @@ def test_every_operation_models_its_body_success_and_problem_responses():
             if path == "/api/v1/health":
                 expected: tuple[str, ...] = ()
             elif path.startswith("/api/v1/auth/"):
-                expected = ("401", "422")
+                expected = ("401", "422", "503")
             else:
-                expected = ("401", "403", "404", "409", "422")
+                expected = ("401", "403", "404", "409", "422", "503")
             for code in expected:
                 resp = op["responses"].get(code)
                 if resp is None:

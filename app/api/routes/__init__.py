@@ -25,11 +25,11 @@ from app.api.routes import (
     users,
 )
 
-PROTECTED = problem_responses(401, 403, 404, 409, 422)
+PROTECTED = problem_responses(401, 403, 404, 409, 422, 503)
 
 api_router = APIRouter(prefix="/api/v1")
 api_router.include_router(health.router)
-api_router.include_router(auth.router, responses=problem_responses(401, 422))
+api_router.include_router(auth.router, responses=problem_responses(401, 422, 503))
 for module in (
     users,
     devices,
