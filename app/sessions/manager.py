@@ -54,6 +54,7 @@ from app.metrics.outcomes import summarize
 from app.protocols.checks import check_for_patient
 from app.protocols.params import EmgMirroredProtocol, ProtocolDoc, protocol_fingers
 from app.schemas.protocols import protocol_adapter
+from app.sessions.chunk_writer import ChunkWriter
 from app.sessions.devices import (
     Connection,
     DeviceBusyError,
@@ -232,6 +233,7 @@ class SessionManager:
         self.session_factory = session_factory
         self.settings = settings
         self.hub = hub or DeviceHub()
+        self.chunk_writer = ChunkWriter(session_factory)
         self.loop: asyncio.AbstractEventLoop | None = None
         self._lock = threading.Lock()
         self._runners: dict[int, SessionRunner] = {}
@@ -464,6 +466,7 @@ class SessionManager:
             tuple(f.value for f in Finger if f in channels),
             broadcaster.publish_event,
             summarize,
+            self.chunk_writer,
             on_terminal=broadcaster.close,
         )
         runner = SessionRunner(
@@ -555,6 +558,7 @@ class SessionManager:
         for r in runners:
             r.ended.wait(REQUEST_TIMEOUT_S)
         self.hub.close()
+        self.chunk_writer.close()
 
 
 def latest_stroke(dev: DeviceApi, channel: int) -> float | None:

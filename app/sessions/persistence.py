@@ -1,9 +1,13 @@
 """Writing a live session to the database off the control path.
 
 :class:`SessionRecorder` owns one thread per live session. The runner hands it telemetry
-chunks and events without waiting; the recorder writes each in its own short transaction
-(synchronous SQLAlchemy), in order, and announces an event to the viewers only once it is
-committed (a viewer never sees a state the database does not hold). A chunk holds the
+chunks and events without waiting; the recorder encodes each chunk and passes it to the
+process's :class:`~app.sessions.chunk_writer.ChunkWriter` (which commits the chunks of all
+live sessions together), and writes each event in its own short transaction (synchronous
+SQLAlchemy) once the session's earlier chunks are committed, so the database holds a
+session's records in the order they happened (an end-of-session summary reads every chunk
+before it). An event is announced to the viewers only once it is committed (a viewer never
+sees a state the database does not hold). A chunk holds the
 samples of at most ``flush_s`` seconds (0.5 s by default), so a crash of the process loses
 at most that span plus the write in flight. A failed write (database busy or gone) is kept
 and retried before anything newer, so chunks stay in order and nothing is silently lost.
@@ -30,7 +34,8 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.db.base import utcnow
 from app.db.enums import EventKind, EventPriority, Finger, SessionState
-from app.db.models import SessionEvent, TelemetryChunk, TherapySession
+from app.db.models import SessionEvent, TherapySession
+from app.sessions.chunk_writer import RETRY_PAUSE_S, ChunkWriter
 from app.sessions.states import TERMINAL, TransitionError, check_transition
 from app.sessions.telemetry import CHANNELS, CODEC_VERSION, block_from_arrays, encode_block
 from device.protocol import scale
@@ -39,7 +44,6 @@ log = logging.getLogger(__name__)
 
 POSE_MISSING_RAD = scale.I16_MIN * scale.ANGLE_RAD
 """MCP/PIP stored for a sample without a pose estimate (-6.5536 rad)."""
-RETRY_PAUSE_S = 0.2
 
 Row = tuple[float, ...]  # one finger's values in CHANNELS order
 
@@ -101,9 +105,11 @@ class SessionRecorder:
         fingers: tuple[str, ...],
         announce: Callable[[str], None],
         summarize: Summarize,
+        writer: ChunkWriter,
         on_terminal: Callable[[], None] = lambda: None,
     ) -> None:
         self.session_factory = session_factory
+        self.writer = writer
         self.session_id = session_id
         self.fingers = fingers
         self.announce = announce
@@ -113,6 +119,7 @@ class SessionRecorder:
         self.chunks_written = 0
         self.bytes_written = 0
         self.write_failures = 0
+        self._chunks_in_flight: list[Future[None]] = []
         self._queue: queue.Queue[tuple[str, Any, Future[Any] | None]] = queue.Queue()
         self._thread = threading.Thread(
             target=self._run, name=f"session-{session_id}-recorder", daemon=True
@@ -146,12 +153,14 @@ class SessionRecorder:
                 pending.append(self._queue.get())
             kind, payload, fut = pending[0]
             if kind == "close":
+                self._await_chunks()
                 return
             try:
                 result: SessionState | None = None
                 if kind == "chunk":
-                    self._write_chunk(*payload)
+                    self._submit_chunk(*payload)
                 else:
+                    self._await_chunks()
                     result = self._write(payload)
             except Exception as err:  # database busy or gone: keep the item, retry in order
                 self.write_failures += 1
@@ -176,24 +185,31 @@ class SessionRecorder:
             except queue.Empty:
                 return
 
-    def _write_chunk(self, t_s: list[float], rows: list[list[Row]]) -> None:
+    def _submit_chunk(self, t_s: list[float], rows: list[list[Row]]) -> None:
         payload = encode_chunk(self.fingers, t_s, rows)
-        with self.session_factory() as db:
-            db.add(
-                TelemetryChunk(
-                    session_id=self.session_id,
-                    seq=self.seq,
-                    t_start_s=t_s[0],
-                    t_end_s=t_s[-1],
-                    sample_count=len(t_s),
-                    codec_version=CODEC_VERSION,
-                    payload=payload,
-                )
-            )
-            db.commit()
+        fut = self.writer.submit(
+            {"session_id": self.session_id, "seq": self.seq, "t_start_s": t_s[0],
+             "t_end_s": t_s[-1], "sample_count": len(t_s), "codec_version": CODEC_VERSION,
+             "payload": payload},
+            self._count_failure,
+        )  # fmt: skip
         self.seq += 1
-        self.chunks_written += 1
-        self.bytes_written += len(payload)
+        fut.add_done_callback(lambda f: self._chunk_done(f, len(payload)))
+        self._chunks_in_flight.append(fut)
+
+    def _count_failure(self) -> None:
+        self.write_failures += 1
+
+    def _chunk_done(self, fut: Future[None], n_bytes: int) -> None:
+        if fut.exception() is None:  # a refused chunk was logged by the writer
+            self.chunks_written += 1
+            self.bytes_written += n_bytes
+
+    def _await_chunks(self) -> None:
+        """Wait until every chunk handed to the writer is committed (or refused)."""
+        for fut in self._chunks_in_flight:
+            fut.exception()  # waits; a refusal is the writer's to log
+        self._chunks_in_flight.clear()
 
     def _write(self, rec: EventRecord) -> SessionState:
         with self.session_factory() as db:

@@ -1,0 +1,124 @@
+"""The telemetry writer: the chunks of every live session, committed together, in order."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from concurrent.futures import Future
+from contextlib import contextmanager
+
+import pytest
+from sqlalchemy import Engine, select, text
+from sqlalchemy.exc import IntegrityError, OperationalError
+
+from app.db.models import TelemetryChunk, TherapySession
+from app.sessions.chunk_writer import ChunkWriter
+from tests.app.conftest import World
+from tests.app.factories import ramp_protocol
+
+
+def _new_sessions(world: World, n: int) -> list[int]:
+    with world.db() as db:
+        sessions = [TherapySession(patient_id=world.patient_id, protocol=ramp_protocol())
+                    for _ in range(n)]  # fmt: skip
+        db.add_all(sessions)
+        db.commit()
+        return [s.id for s in sessions]
+
+
+def _row(session_id: int, seq: int) -> dict[str, object]:
+    return {"session_id": session_id, "seq": seq, "t_start_s": 0.5 * seq,
+            "t_end_s": 0.5 * seq + 0.45, "sample_count": 10, "codec_version": 1,
+            "payload": bytes([seq % 256]) * 64}  # fmt: skip
+
+
+@contextmanager
+def writes_held(engine: Engine) -> Iterator[None]:
+    """Another connection holds the chunk table's write lock until the block ends."""
+    with engine.connect() as conn:
+        if engine.dialect.name == "sqlite":
+            conn.execute(text("DELETE FROM telemetry_chunks WHERE 0"))  # takes the write lock
+        else:
+            conn.execute(text("LOCK TABLE telemetry_chunks IN EXCLUSIVE MODE"))
+        yield
+        conn.rollback()
+
+
+def _stored(world: World, session_id: int) -> list[int]:
+    with world.db() as db:
+        q = select(TelemetryChunk.seq).where(TelemetryChunk.session_id == session_id)
+        return list(db.scalars(q.order_by(TelemetryChunk.id)))
+
+
+def test_chunks_of_many_sessions_are_committed_in_few_transactions_in_order(world: World):
+    ids = _new_sessions(world, 3)
+    writer = ChunkWriter(world.app.state.session_factory)
+    try:
+        with writes_held(world.app.state.engine):
+            futs = [writer.submit(_row(sid, seq), lambda: None)
+                    for seq in range(10) for sid in ids]  # fmt: skip
+            time.sleep(0.3)
+            assert not any(f.done() for f in futs)  # nothing committed while held
+        for f in futs:
+            f.result(timeout=10)
+        # the first chunk's transaction waited for the lock; the other 29 went in one
+        assert writer.chunks_written == 30 and writer.transactions <= 2
+        for sid in ids:
+            assert _stored(world, sid) == list(range(10))
+    finally:
+        writer.close()
+
+
+def test_a_refused_chunk_fails_alone_and_the_other_sessions_are_written(world: World):
+    (sid,) = _new_sessions(world, 1)
+    writer = ChunkWriter(world.app.state.session_factory)
+    try:
+        with writes_held(world.app.state.engine):
+            first = writer.submit(_row(sid, 0), lambda: None)
+            refused = writer.submit(_row(10**9, 0), lambda: None)  # no such session
+            after = writer.submit(_row(sid, 1), lambda: None)
+        first.result(timeout=10)
+        after.result(timeout=10)
+        with pytest.raises(IntegrityError):
+            refused.result(timeout=10)
+        assert _stored(world, sid) == [0, 1]
+    finally:
+        writer.close()
+
+
+def test_a_busy_database_is_retried_in_order_and_counted(world: World, monkeypatch):
+    (sid,) = _new_sessions(world, 1)
+    writer = ChunkWriter(world.app.state.session_factory)
+    real_write = writer._write
+    attempts: list[int] = []
+
+    def busy_twice(batch: list) -> None:
+        attempts.append(len(batch))
+        if len(attempts) <= 2:
+            raise OperationalError("INSERT", {}, Exception("database is locked"))
+        real_write(batch)
+
+    monkeypatch.setattr(writer, "_write", busy_twice)
+    failures: list[int] = []
+
+    def count_failure() -> None:  # one recorder's counter (a bound method in the service)
+        failures.append(1)
+
+    try:
+        futs: list[Future[None]] = [writer.submit(_row(sid, seq), count_failure)
+                                    for seq in range(5)]  # fmt: skip
+        for f in futs:
+            f.result(timeout=10)
+        assert len(attempts) >= 3 and len(failures) == 2  # counted once per failed batch
+        assert _stored(world, sid) == list(range(5))
+    finally:
+        writer.close()
+
+
+def test_close_writes_what_is_queued(world: World):
+    (sid,) = _new_sessions(world, 1)
+    writer = ChunkWriter(world.app.state.session_factory)
+    futs = [writer.submit(_row(sid, seq), lambda: None) for seq in range(20)]
+    writer.close()
+    assert all(f.done() and f.exception() is None for f in futs)
+    assert _stored(world, sid) == list(range(20))
