@@ -31,7 +31,9 @@
   running (measured first, before the boards of the ladder exist; one board is up); the
   larger of the two endpoints' p99.
 * ``session_30min_bytes``: one 30-minute 4-finger session at 20 Hz (36 000 samples)
-  written through the session recorder (0.5 s chunks, one transaction each) into a fresh
+  written through the session recorder and the service's telemetry writer (0.5 s chunks,
+  handed over as fast as they are made: the writer commits what has arrived, many chunks
+  per transaction; the number of transactions is printed) into a fresh
   SQLite database; the database file's growth (payload, rows, index). Write throughput in
   chunks/s and samples/s.
 
@@ -496,6 +498,7 @@ def measure_storage(folder: str, minutes: float = 30.0, fingers: int = 4) -> dic
     from app.db import migrate
     from app.db.models import Patient, TherapySession
     from app.db.session import make_engine, make_session_factory
+    from app.sessions.chunk_writer import ChunkWriter
     from app.sessions.persistence import SessionRecorder
     from device.contract import FINGER_IDS
 
@@ -515,7 +518,9 @@ def measure_storage(folder: str, minutes: float = 30.0, fingers: int = 4) -> dic
     with engine.connect() as c:
         c.exec_driver_sql("PRAGMA wal_checkpoint(TRUNCATE)")
     before = path.stat().st_size
-    rec = SessionRecorder(factory, sid, FINGER_IDS[:fingers], lambda _m: None, lambda d, s: {})
+    writer = ChunkWriter(factory)
+    rec = SessionRecorder(factory, sid, FINGER_IDS[:fingers], lambda _m: None, lambda d, s: {},
+                          writer)  # fmt: skip
     rng = np.random.default_rng(0)
     n = int(minutes * 60 * 20)
     per_chunk = 10  # 0.5 s at 20 Hz
@@ -527,6 +532,7 @@ def measure_storage(folder: str, minutes: float = 30.0, fingers: int = 4) -> dic
                  for f in range(fingers)] for x in t]  # fmt: skip
         rec.chunk(t, rows)
     rec.close(timeout_s=600.0)
+    writer.close()
     elapsed = time.perf_counter() - t0
     with engine.connect() as c:
         c.exec_driver_sql("PRAGMA wal_checkpoint(TRUNCATE)")
@@ -537,6 +543,7 @@ def measure_storage(folder: str, minutes: float = 30.0, fingers: int = 4) -> dic
         "payload_bytes": float(rec.bytes_written), "file_bytes": float(growth),
         "chunks_per_s": rec.chunks_written / elapsed, "samples_per_s": n / elapsed,
         "seconds": elapsed, "failures": float(rec.write_failures),
+        "transactions": float(writer.transactions),
     }  # fmt: skip
 
 
@@ -621,7 +628,8 @@ def main() -> None:
         ("session summary p50/p99", f"{api['summary_p50']:.1f} / {api['summary_p99']:.1f} ms"),
         ("30-min 4-finger session", f"{storage['file_bytes']:.0f} B in the SQLite file, "
                                     f"{storage['payload_bytes']:.0f} B payload, "
-                                    f"{storage['chunks']:.0f} chunks"),
+                                    f"{storage['chunks']:.0f} chunks in "
+                                    f"{storage['transactions']:.0f} transactions"),
         ("telemetry write throughput", f"{storage['chunks_per_s']:.0f} chunks/s = "
                                        f"{storage['samples_per_s']:.0f} samples/s "
                                        f"({storage['samples_per_s'] / 20.0:.0f} sessions)"),
