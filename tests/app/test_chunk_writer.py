@@ -44,51 +44,55 @@ def writes_held(engine: Engine) -> Iterator[None]:
         conn.rollback()
 
 
+@pytest.fixture
+def writer(world: World) -> Iterator[ChunkWriter]:
+    w = ChunkWriter(world.app.state.session_factory)
+    yield w
+    w.close()
+
+
 def _stored(world: World, session_id: int) -> list[int]:
     with world.db() as db:
         q = select(TelemetryChunk.seq).where(TelemetryChunk.session_id == session_id)
         return list(db.scalars(q.order_by(TelemetryChunk.id)))
 
 
-def test_chunks_of_many_sessions_are_committed_in_few_transactions_in_order(world: World):
+def test_chunks_of_many_sessions_are_committed_in_few_transactions_in_order(
+    world: World, writer: ChunkWriter
+):
     ids = _new_sessions(world, 3)
-    writer = ChunkWriter(world.app.state.session_factory)
-    try:
-        with writes_held(world.app.state.engine):
-            futs = [writer.submit(_row(sid, seq), lambda: None)
-                    for seq in range(10) for sid in ids]  # fmt: skip
-            time.sleep(0.3)
-            assert not any(f.done() for f in futs)  # nothing committed while held
-        for f in futs:
-            f.result(timeout=10)
-        # the first chunk's transaction waited for the lock; the other 29 went in one
-        assert writer.chunks_written == 30 and writer.transactions <= 2
-        for sid in ids:
-            assert _stored(world, sid) == list(range(10))
-    finally:
-        writer.close()
+    with writes_held(world.app.state.engine):
+        futs = [writer.submit(_row(sid, seq), lambda: None)
+                for seq in range(10) for sid in ids]  # fmt: skip
+        time.sleep(0.3)
+        assert not any(f.done() for f in futs)  # nothing committed while held
+    for f in futs:
+        f.result(timeout=10)
+    # the first chunk's transaction waited for the lock; the other 29 went in one
+    assert writer.chunks_written == 30 and writer.transactions <= 2
+    for sid in ids:
+        assert _stored(world, sid) == list(range(10))
 
 
-def test_a_refused_chunk_fails_alone_and_the_other_sessions_are_written(world: World):
+def test_a_refused_chunk_fails_alone_and_the_other_sessions_are_written(
+    world: World, writer: ChunkWriter
+):
     (sid,) = _new_sessions(world, 1)
-    writer = ChunkWriter(world.app.state.session_factory)
-    try:
-        with writes_held(world.app.state.engine):
-            first = writer.submit(_row(sid, 0), lambda: None)
-            refused = writer.submit(_row(10**9, 0), lambda: None)  # no such session
-            after = writer.submit(_row(sid, 1), lambda: None)
-        first.result(timeout=10)
-        after.result(timeout=10)
-        with pytest.raises(IntegrityError):
-            refused.result(timeout=10)
-        assert _stored(world, sid) == [0, 1]
-    finally:
-        writer.close()
+    with writes_held(world.app.state.engine):
+        first = writer.submit(_row(sid, 0), lambda: None)
+        refused = writer.submit(_row(10**9, 0), lambda: None)  # no such session
+        after = writer.submit(_row(sid, 1), lambda: None)
+    first.result(timeout=10)
+    after.result(timeout=10)
+    with pytest.raises(IntegrityError):
+        refused.result(timeout=10)
+    assert _stored(world, sid) == [0, 1]
 
 
-def test_a_busy_database_is_retried_in_order_and_counted(world: World, monkeypatch):
+def test_a_busy_database_is_retried_in_order_and_counted(
+    world: World, writer: ChunkWriter, monkeypatch: pytest.MonkeyPatch
+):
     (sid,) = _new_sessions(world, 1)
-    writer = ChunkWriter(world.app.state.session_factory)
     real_write = writer._write
     attempts: list[int] = []
 
@@ -104,20 +108,16 @@ def test_a_busy_database_is_retried_in_order_and_counted(world: World, monkeypat
     def count_failure() -> None:  # one recorder's counter (a bound method in the service)
         failures.append(1)
 
-    try:
-        futs: list[Future[None]] = [writer.submit(_row(sid, seq), count_failure)
-                                    for seq in range(5)]  # fmt: skip
-        for f in futs:
-            f.result(timeout=10)
-        assert len(attempts) >= 3 and len(failures) == 2  # counted once per failed batch
-        assert _stored(world, sid) == list(range(5))
-    finally:
-        writer.close()
+    futs: list[Future[None]] = [writer.submit(_row(sid, seq), count_failure)
+                                for seq in range(5)]  # fmt: skip
+    for f in futs:
+        f.result(timeout=10)
+    assert len(attempts) >= 3 and len(failures) == 2  # counted once per failed batch
+    assert _stored(world, sid) == list(range(5))
 
 
-def test_close_writes_what_is_queued(world: World):
+def test_close_writes_what_is_queued(world: World, writer: ChunkWriter):
     (sid,) = _new_sessions(world, 1)
-    writer = ChunkWriter(world.app.state.session_factory)
     futs = [writer.submit(_row(sid, seq), lambda: None) for seq in range(20)]
     writer.close()
     assert all(f.done() and f.exception() is None for f in futs)
