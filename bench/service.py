@@ -23,8 +23,8 @@
   simulated time paced to real time inside the service process, cheap: no 1 kHz wall-clock
   loop, no process of its own) with no board process running: the capacity of the service
   itself. The CPU share of one core each board process used in the first ladder's windows
-  (``board_process_cpu_share``, and its RSS) is printed next to it: on the 2-core
-  development machine 20 co-hosted board processes alone would take more than both cores.
+  (``board_process_cpu_share``, and its RSS) is printed next to it (3-4 % of a core each on
+  the 2-core development machine in session 5: the boards of 20 sessions take ~0.7 core).
 * ``api_p99_ms``: open-loop load of 100 requests/s from 16 client threads (half the
   patient list of 50 patients, audited as one entry linking the 50 patients shown, half
   one ended session's summary), each request authenticated and audited, no session
