@@ -6,24 +6,28 @@ validation problems, ``errors``: one entry per offending field with its location
 
 from __future__ import annotations
 
+import contextlib
 import logging
 from collections.abc import Mapping, Sequence
 from http import HTTPStatus
 from typing import Any
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI, Request, WebSocket
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
-from sqlalchemy.exc import OperationalError
+from sqlalchemy.exc import DBAPIError
 from sqlalchemy.exc import TimeoutError as PoolTimeoutError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.db.enums import Finger, ProtocolKind, Trajectory
+from app.db.errors import is_transient
 
 PROBLEM_MEDIA_TYPE = "application/problem+json"
 PROBLEM_URN = "urn:exohand:problem:"
 DATABASE_RETRY_AFTER_S = 2
+WS_TRY_AGAIN_LATER = 1013  # WebSocket close codes (RFC 6455 registry)
+WS_INTERNAL_ERROR = 1011
 
 log = logging.getLogger(__name__)
 
@@ -151,11 +155,19 @@ async def _validation_handler(request: Request, exc: RequestValidationError) -> 
     return _response(problem, request, None)
 
 
-async def _database_handler(request: Request, exc: Exception) -> JSONResponse:
-    """503 when the database cannot serve the request now: every pooled connection stayed
-    busy for the pool's timeout (an overloaded service), or the server or file is
-    unreachable or locked. Nothing of the request was committed; the client may retry."""
-    log.warning("%s %s: database unavailable: %s", request.method, request.url.path, exc)
+async def _database_handler(conn: Request | WebSocket, exc: Exception) -> JSONResponse | None:
+    """503 when the database cannot serve the request now (:func:`app.db.errors.is_transient`:
+    every pooled connection busy for the pool's timeout, the server unreachable, the file
+    locked); the client may retry. Other database errors are faults: 500. A WebSocket
+    (the live stream) is closed with 1013, "try again later"."""
+    if not is_transient(exc):  # a fault: logged here, as this handler ends the error
+        log.error("%s: database error", conn.url.path, exc_info=exc)
+        return await _unexpected_handler(conn, exc)
+    log.warning("%s: database unavailable: %s", conn.url.path, exc)
+    if isinstance(conn, WebSocket):
+        with contextlib.suppress(RuntimeError):  # already closed
+            await conn.close(code=WS_TRY_AGAIN_LATER, reason="database unavailable")
+        return None
     busy = isinstance(exc, PoolTimeoutError)
     problem = Problem(
         type=PROBLEM_URN + "database-unavailable",
@@ -163,17 +175,21 @@ async def _database_handler(request: Request, exc: Exception) -> JSONResponse:
         status=503,
         detail=("the service is overloaded: no database connection became free in time"
                 if busy else "the database could not be reached or is locked")
-        + "; nothing was changed, retry later",
+        + "; retry later",
     )  # fmt: skip
-    return _response(problem, request, {"Retry-After": str(DATABASE_RETRY_AFTER_S)})
+    return _response(problem, conn, {"Retry-After": str(DATABASE_RETRY_AFTER_S)})
 
 
-async def _unexpected_handler(request: Request, exc: Exception) -> JSONResponse:
-    """500 as a problem document (the error is logged with its traceback, not shown)."""
-    log.error("%s %s failed", request.method, request.url.path, exc_info=exc)
+async def _unexpected_handler(conn: Request | WebSocket, exc: Exception) -> JSONResponse | None:
+    """500 as a problem document; the traceback is logged by the server (Starlette
+    re-raises the error after this answer), not shown to the client."""
+    if isinstance(conn, WebSocket):
+        with contextlib.suppress(RuntimeError):
+            await conn.close(code=WS_INTERNAL_ERROR, reason="internal error")
+        return None
     problem = Problem(title="Internal server error", status=500,
                       detail="the service failed to answer; the error is logged")  # fmt: skip
-    return _response(problem, request, None)
+    return _response(problem, conn, None)
 
 
 def install(app: FastAPI) -> None:
@@ -181,9 +197,9 @@ def install(app: FastAPI) -> None:
     app.add_exception_handler(ProblemError, _problem_handler)  # type: ignore[arg-type]
     app.add_exception_handler(StarletteHTTPException, _http_handler)  # type: ignore[arg-type]
     app.add_exception_handler(RequestValidationError, _validation_handler)  # type: ignore[arg-type]
-    app.add_exception_handler(PoolTimeoutError, _database_handler)
-    app.add_exception_handler(OperationalError, _database_handler)
-    app.add_exception_handler(Exception, _unexpected_handler)
+    app.add_exception_handler(PoolTimeoutError, _database_handler)  # type: ignore[arg-type]
+    app.add_exception_handler(DBAPIError, _database_handler)  # type: ignore[arg-type]
+    app.add_exception_handler(Exception, _unexpected_handler)  # type: ignore[arg-type]
 
 
 _PROBLEM_TEXT = {
@@ -192,7 +208,7 @@ _PROBLEM_TEXT = {
     404: "Not found or not visible to the caller",
     409: "Conflicts with the current state",
     422: "Invalid fields (listed in errors)",
-    503: "Database unavailable or overloaded; nothing changed, retry after Retry-After s",
+    503: "Database unavailable or overloaded; retry after Retry-After seconds",
 }
 
 

@@ -147,6 +147,7 @@ def warm_emulator() -> None:
 # samples, 14 collector-tracked objects each) per connected device is what made the
 # interpreter's full collections long enough to stop the heartbeat thread past the board's
 # 0.25 s watchdog at 20 devices (docs/service-design.md, "Collector pauses (session 5)").
+# The fault buffer keeps the driver's default: the runner drains it every control step.
 SAMPLE_BUFFER = 20  # samples (1 s at 20 Hz), kept for diagnostics only
 
 

@@ -119,6 +119,7 @@ class SessionRecorder:
         self.chunks_written = 0
         self.bytes_written = 0
         self.write_failures = 0
+        self._counts_lock = threading.Lock()  # counters above: recorder and writer threads
         self._chunks_in_flight: list[Future[None]] = []
         self._queue: queue.Queue[tuple[str, Any, Future[Any] | None]] = queue.Queue()
         self._thread = threading.Thread(
@@ -163,7 +164,7 @@ class SessionRecorder:
                     self._await_chunks()
                     result = self._write(payload)
             except Exception as err:  # database busy or gone: keep the item, retry in order
-                self.write_failures += 1
+                self._count_failure()
                 log.warning("session %s: %s write failed (%s); retrying", self.session_id, kind,
                             err)  # fmt: skip
                 if isinstance(payload, EventRecord) and fut is not None and _is_refusal(err):
@@ -198,12 +199,14 @@ class SessionRecorder:
         self._chunks_in_flight.append(fut)
 
     def _count_failure(self) -> None:
-        self.write_failures += 1
+        with self._counts_lock:
+            self.write_failures += 1
 
     def _chunk_done(self, fut: Future[None], n_bytes: int) -> None:
         if fut.exception() is None:  # a refused chunk was logged by the writer
-            self.chunks_written += 1
-            self.bytes_written += n_bytes
+            with self._counts_lock:
+                self.chunks_written += 1
+                self.bytes_written += n_bytes
 
     def _await_chunks(self) -> None:
         """Wait until every chunk handed to the writer is committed (or refused)."""

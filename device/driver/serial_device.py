@@ -134,7 +134,10 @@ class SerialDevice(Device):
     ``sim://``). Defaults suit the 20 Hz telemetry of the board: the link is declared lost
     after 10 silent telemetry periods; heartbeats go out at the 20 Hz host period while the
     reader (and the control loop, see :meth:`keepalive`) showed life within
-    ``alive_timeout_s`` (10 host periods).
+    ``alive_timeout_s`` (10 host periods). ``buffer_size`` and ``fault_buffer_size`` bound
+    what :meth:`samples` and :meth:`faults` keep until drained (oldest dropped first); a
+    caller that takes samples through :meth:`subscribe` only can keep few of them (each is
+    14 collector-tracked objects).
     """
 
     def __init__(
@@ -150,6 +153,7 @@ class SerialDevice(Device):
         reconnect_period_s: float = 0.2,
         read_timeout_s: float = 0.02,
         buffer_size: int = 2000,
+        fault_buffer_size: int = 2000,
     ) -> None:
         self.port_name = port
         self._baudrate = baudrate
@@ -196,7 +200,7 @@ class SerialDevice(Device):
         self._inline_writes = False
         self._stats = LinkStats()
         self._samples: deque[HostSample] = deque(maxlen=buffer_size)
-        self._faults: deque[DeviceFault] = deque(maxlen=buffer_size)
+        self._faults: deque[DeviceFault] = deque(maxlen=fault_buffer_size)
         self._latest: HostSample | None = None
         self._fault_seen: dict[int, FaultCode] = {}  # latched fault last reported per finger
         self._estops = 0  # e-stops requested; a tare never re-configures across one

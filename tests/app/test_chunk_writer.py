@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Iterator
 from concurrent.futures import Future
@@ -11,8 +12,10 @@ import pytest
 from sqlalchemy import Engine, select, text
 from sqlalchemy.exc import IntegrityError, OperationalError
 
+from app.db.enums import EventKind
 from app.db.models import TelemetryChunk, TherapySession
-from app.sessions.chunk_writer import ChunkWriter
+from app.sessions.chunk_writer import ChunkWriter, WriterClosedError
+from app.sessions.persistence import EventRecord, SessionRecorder
 from tests.app.conftest import World
 from tests.app.factories import ramp_protocol
 
@@ -122,3 +125,63 @@ def test_close_writes_what_is_queued(world: World, writer: ChunkWriter):
     writer.close()
     assert all(f.done() and f.exception() is None for f in futs)
     assert _stored(world, sid) == list(range(20))
+
+
+def test_a_value_the_database_cannot_store_fails_alone(world: World, writer: ChunkWriter):
+    (sid,) = _new_sessions(world, 1)
+    with writes_held(world.app.state.engine):
+        good = writer.submit(_row(sid, 0), lambda: None)
+        bad = writer.submit({**_row(sid, 1), "payload": object()}, lambda: None)
+        after = writer.submit(_row(sid, 2), lambda: None)
+    good.result(timeout=10)
+    after.result(timeout=10)
+    assert bad.exception(timeout=10) is not None
+    assert _stored(world, sid) == [0, 2]
+
+
+def test_after_close_chunks_are_refused_and_a_dead_database_is_given_up(
+    world: World, monkeypatch: pytest.MonkeyPatch
+):
+    (sid,) = _new_sessions(world, 1)
+    writer = ChunkWriter(world.app.state.session_factory)
+
+    def down(batch: list) -> None:
+        raise OperationalError("INSERT", {}, Exception("connection refused"))
+
+    monkeypatch.setattr(writer, "_write", down)
+    queued = [writer.submit(_row(sid, seq), lambda: None) for seq in range(3)]
+    t0 = time.monotonic()
+    writer.close(timeout_s=0.5)
+    assert time.monotonic() - t0 < 3.0
+    for f in queued:
+        assert isinstance(f.exception(timeout=1), WriterClosedError)
+    late = writer.submit(_row(sid, 3), lambda: None)
+    assert isinstance(late.exception(timeout=1), WriterClosedError)
+
+
+def test_a_sessions_event_is_committed_after_its_earlier_chunks(
+    world: World, writer: ChunkWriter, monkeypatch: pytest.MonkeyPatch
+):
+    """The recorder waits for its chunks before an event (a final summary reads them all)."""
+    (sid,) = _new_sessions(world, 1)
+    gate = threading.Event()
+    real_write = writer._write
+
+    def slow(batch: list) -> None:
+        gate.wait(10)
+        real_write(batch)
+
+    monkeypatch.setattr(writer, "_write", slow)
+    rec = SessionRecorder(world.app.state.session_factory, sid, ("index",), lambda _m: None,
+                          lambda db, s: {}, writer)  # fmt: skip
+    try:
+        rec.chunk([0.0, 0.05], [[(1.0,) * 10], [(2.0,) * 10]])
+        ev = rec.event(EventRecord(EventKind.NOTE, "after the chunk", t_s=0.1))
+        time.sleep(0.3)
+        assert not ev.done()  # held behind the chunk that is not committed yet
+        gate.set()
+        ev.result(timeout=10)
+        assert _stored(world, sid) == [0] and rec.chunks_written == 1
+    finally:
+        gate.set()
+        rec.close()

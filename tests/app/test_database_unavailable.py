@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 from fastapi.testclient import TestClient
 
 from app.db.session import make_engine
@@ -50,3 +51,18 @@ def test_an_unexpected_failure_is_a_500_problem_document_without_its_traceback(
     assert r.headers["content-type"] == "application/problem+json"
     assert r.json()["title"] == "Internal server error"
     assert "secret" not in r.text
+
+
+def test_the_live_stream_is_closed_try_again_later_when_the_database_is_unavailable(
+    world: World, database_url: str
+):
+    from starlette.websockets import WebSocketDisconnect
+
+    engine = make_engine(database_url, pool_size=1, max_overflow=0, pool_timeout=0.3)
+    app = create_app(settings_for(database_url), engine=engine)
+    url = f"/api/v1/patients/{world.patient_id}/sessions/1/stream"
+    with TestClient(app) as client, engine.connect(), client.websocket_connect(url) as ws:
+        ws.send_json({"token": world.tokens["therapist"]})
+        with pytest.raises(WebSocketDisconnect) as closed:
+            ws.receive_json()
+    assert closed.value.code == 1013

@@ -115,5 +115,6 @@ def test_a_streaming_device_holds_only_a_few_samples_in_the_service():
         gc.collect()
         alive = sum(isinstance(o, HostSample) for o in gc.get_objects())
         assert alive <= devices.SAMPLE_BUFFER + 2
+        assert conn.device._faults.maxlen >= 1000  # the runner drains faults: keep them all
     finally:
         hub.close()
