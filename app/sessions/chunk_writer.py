@@ -130,9 +130,10 @@ class ChunkWriter:
             elif closing:
                 return
 
-    def _drain_into(self, batch: list[PendingChunk]) -> bool:
-        """Add what is queued (up to :data:`MAX_BATCH`); True if ``close`` was asked."""
-        while len(batch) < MAX_BATCH:
+    def _drain_into(self, batch: list[PendingChunk], limit: float = MAX_BATCH) -> bool:
+        """Add what is queued (up to ``limit`` in all, :data:`MAX_BATCH` by default); True if
+        ``close`` was asked (its marker is the last item ever queued)."""
+        while len(batch) < limit:
             try:
                 item = self._queue.get_nowait()
             except queue.Empty:
@@ -203,18 +204,11 @@ class ChunkWriter:
         """After close's timeout: fail what is still unwritten (logged); True if so."""
         if self._give_up_at is None or time.monotonic() < self._give_up_at:
             return False
-        rest = batch + [p for p in self._drain_all() if p is not None]
+        rest = list(batch)
+        self._drain_into(rest, limit=float("inf"))
         sessions = sorted({p.row["session_id"] for p in rest})
         log.error("telemetry writer closed with %d chunks unwritten (sessions %s): the "
                   "database kept refusing them", len(rest), sessions)  # fmt: skip
         for p in rest:
             p.done.set_exception(WriterClosedError("not written before the writer closed"))
         return True
-
-    def _drain_all(self) -> list[PendingChunk | None]:
-        out: list[PendingChunk | None] = []
-        while True:
-            try:
-                out.append(self._queue.get_nowait())
-            except queue.Empty:
-                return out

@@ -3,18 +3,25 @@
 from __future__ import annotations
 
 import pytest
+from fastapi import FastAPI
 from fastapi.testclient import TestClient
+from sqlalchemy import Engine
 
 from app.db.session import make_engine
 from app.main import create_app
 from tests.app.conftest import World, settings_for
 
 
+def _one_connection_app(database_url: str) -> tuple[FastAPI, Engine]:
+    """The service on an engine whose pool holds one connection (0.3 s checkout timeout)."""
+    engine = make_engine(database_url, pool_size=1, max_overflow=0, pool_timeout=0.3)
+    return create_app(settings_for(database_url), engine=engine), engine
+
+
 def test_no_free_database_connection_is_a_503_to_retry_and_then_served(
     world: World, database_url: str
 ):
-    engine = make_engine(database_url, pool_size=1, max_overflow=0, pool_timeout=0.3)
-    app = create_app(settings_for(database_url), engine=engine)
+    app, engine = _one_connection_app(database_url)
     with TestClient(app) as client:
         token = world.tokens["therapist"]
         h = {"Authorization": f"Bearer {token}"}
@@ -58,8 +65,7 @@ def test_the_live_stream_is_closed_try_again_later_when_the_database_is_unavaila
 ):
     from starlette.websockets import WebSocketDisconnect
 
-    engine = make_engine(database_url, pool_size=1, max_overflow=0, pool_timeout=0.3)
-    app = create_app(settings_for(database_url), engine=engine)
+    app, engine = _one_connection_app(database_url)
     url = f"/api/v1/patients/{world.patient_id}/sessions/1/stream"
     with TestClient(app) as client, engine.connect(), client.websocket_connect(url) as ws:
         ws.send_json({"token": world.tokens["therapist"]})
