@@ -34,6 +34,40 @@ class Settings(BaseSettings):
     seed_demo: bool = Field(default=True, description="create demo accounts on an empty database")
     demo_password: str = Field(default="exohand-demo", min_length=8)
     max_page_size: int = Field(default=200, ge=1)
+    max_body_bytes: int = Field(
+        default=2 * 1024 * 1024, ge=1024,
+        description="largest request body accepted (413 beyond), bytes",
+    )  # fmt: skip
+    db_pool_size: int = Field(
+        default=12, ge=1, description="database connections of the API's requests"
+    )
+    db_pool_timeout_s: float = Field(
+        default=2.0, gt=0.0, le=30.0,
+        description="longest wait of a request for a database connection; then 503, s",
+    )  # fmt: skip
+    record_pool_size: int = Field(
+        default=3, ge=1,
+        description="database connections of telemetry, session events and e-stop records "
+        "(a pool of their own, outside the requests')",
+    )  # fmt: skip
+    max_inflight_requests: int = Field(
+        default=8, ge=1,
+        description="HTTP requests served at once; more wait their turn (admission control)",
+    )  # fmt: skip
+    max_queued_requests: int = Field(
+        default=2000, ge=0, description="requests waiting their turn; beyond, 503 at once"
+    )
+    max_queue_wait_s: float = Field(
+        default=5.0, gt=0.0, description="longest wait for a turn; then 503 with Retry-After, s"
+    )
+    control_stall_s: float = Field(
+        default=0.15, gt=0.0, le=0.2,
+        description="a session runner or the event loop without progress this long has the "
+        "board emergency-stopped (docs/safety.md 'Host stall guard'), s",
+    )  # fmt: skip
+    shutdown_grace_s: float = Field(
+        default=5.0, gt=0.0, description="longest wait for open requests at shutdown, s"
+    )
     telemetry_flush_s: float = Field(
         default=0.5, gt=0.0, le=1.0, description="longest span of one telemetry chunk, s"
     )

@@ -21,8 +21,13 @@ from sqlalchemy import Engine
 
 from app import web
 from app.api import problems
+from app.api.admission import Admission
+from app.api.body_limit import BodyLimitMiddleware
 from app.api.routes import api_router
 from app.auth.passwords import make_hasher
+from app.auth.principals import PrincipalCache
+from app.auth.revocation import RevocationRegistry
+from app.auth.stream_guard import StreamGuard
 from app.calibration.procedure import CalibrationRuns
 from app.config import Settings, get_settings
 from app.db import migrate
@@ -71,6 +76,7 @@ def create_app(settings: Settings | None = None, engine: Engine | None = None) -
         if app.state.startup_report is None:
             prepare_database(app)
         app.state.sessions.bind_loop(asyncio.get_running_loop())
+        app.state.sessions.loop_monitor.start()
         if settings.warm_emulator:
             threading.Thread(target=warm_emulator, name="emulator-warm-up", daemon=True).start()
         try:
@@ -78,7 +84,9 @@ def create_app(settings: Settings | None = None, engine: Engine | None = None) -
         finally:
             await asyncio.to_thread(app.state.calibration_runs.close)
             await asyncio.to_thread(app.state.sessions.shutdown)
+            await app.state.sessions.loop_monitor.stop()
             app.state.engine.dispose()
+            app.state.record_engine.dispose()
 
     app = FastAPI(
         title="exohand clinic service",
@@ -87,14 +95,37 @@ def create_app(settings: Settings | None = None, engine: Engine | None = None) -
         lifespan=lifespan,
     )
     app.state.settings = settings
-    app.state.engine = engine or make_engine(settings.database_url)
+    app.state.engine = engine or make_engine(
+        settings.database_url, pool_size=settings.db_pool_size, max_overflow=0,
+        pool_timeout=settings.db_pool_timeout_s,
+    )  # fmt: skip
     app.state.session_factory = make_session_factory(app.state.engine)
+    # Telemetry, session events and e-stop records have connections of their own.
+    app.state.record_engine = make_engine(
+        settings.database_url, pool_size=settings.record_pool_size, max_overflow=0,
+        pool_timeout=30.0,
+    )  # fmt: skip
+    app.state.record_factory = make_session_factory(app.state.record_engine)
     app.state.hasher = make_hasher(settings)
     app.state.dummy_hash = app.state.hasher.hash(secrets.token_urlsafe(16))
     app.state.startup_report = None
-    app.state.sessions = SessionManager(app.state.session_factory, settings)
-    app.state.calibration_runs = CalibrationRuns(app.state.sessions.hub)
+    app.state.sessions = SessionManager(
+        app.state.session_factory, settings, record_factory=app.state.record_factory
+    )
+    app.state.calibration_runs = CalibrationRuns(
+        app.state.sessions.hub,
+        guard=lambda what: app.state.sessions.guard(what, own_progress=False),
+    )
+    app.state.revocations = RevocationRegistry()  # access-ended events (app/auth/revocation.py)
+    app.state.principals = PrincipalCache()  # who a token is, for e-stops without the database
+    app.state.revocations.add_listener(app.state.principals.on_access_event)
+    app.state.stream_guard = StreamGuard(app.state.revocations, app.state.session_factory)
     problems.install(app)
+    app.add_middleware(
+        Admission, limit=settings.max_inflight_requests,
+        max_queued=settings.max_queued_requests, max_wait_s=settings.max_queue_wait_s,
+    )  # fmt: skip
+    app.add_middleware(BodyLimitMiddleware, max_body_bytes=settings.max_body_bytes)  # 413
     app.include_router(api_router)
     web.install(app)
     return app

@@ -180,6 +180,7 @@ class LinkStats:
 SampleCallback = Callable[[HostSample], None]
 FaultCallback = Callable[[DeviceFault], None]
 StateCallback = Callable[[LinkState], None]
+ControlProbe = Callable[[], "str | None"]  # None: the control path is alive; else why not
 
 
 class Device(ABC):
@@ -255,6 +256,18 @@ class Device(ABC):
 
     def release_keepalive(self) -> None:
         """The control loop has ended (its fingers are IDLE): stop requiring its stamps."""
+        return None
+
+    def guard(self, probe: ControlProbe | None) -> None:
+        """Install the host's control-path guard (``None`` removes it).
+
+        A driver with a host heartbeat calls ``probe()`` at every heartbeat check (at least
+        every 25 ms). While it returns a reason (the host's control path, e.g. a session
+        runner or the service's event loop, has made no progress for too long), heartbeats
+        stop and, once per stall, the board is emergency-stopped at once and the stall is
+        reported as a host fault (``FaultCode.WATCHDOG``, ``from_device`` false, the reason
+        as detail): the fingers reach PWM 0 without waiting for the board's own 0.25 s
+        watchdog. A device without a host heartbeat ignores it."""
         return None
 
     @abstractmethod

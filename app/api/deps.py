@@ -3,17 +3,18 @@
 Access checks run as dependencies, before the request body is validated, so a caller who may
 not touch a patient learns nothing from validation errors either.
 
-The dependencies are ``async``: they run on the event loop, not each in a worker thread (a
-thread hop per dependency cost more CPU than the work itself: ``docs/service-design.md``
-"API latency"). What they do there is short and read-only: open the ORM session (no I/O
-until its first query), one indexed token lookup, one access-checked patient lookup.
-Handlers stay synchronous (one worker thread each), except the two most read ones (the
-patient list and a session's summary), which are ``async`` too.
+Nothing that touches the database runs on the event loop: the session, the caller and the
+patient lookups are plain functions, which FastAPI runs in worker threads, and so are the
+handlers. A pool checkout can wait (every connection busy), and a wait on the loop froze
+the whole service, e-stops and live views included (``docs/service-design.md``, "Nothing
+blocks the event loop"); ``tests/app/test_event_loop_audit.py`` fails if a query, a pool
+checkout or a commit runs on the loop's thread. Dependencies that only read what is
+already loaded (settings, role checks) stay ``async``: no thread hop for them.
 """
 
 from __future__ import annotations
 
-from collections.abc import AsyncIterator
+from collections.abc import Iterator
 from typing import Annotated, TypeVar
 
 from argon2 import PasswordHasher
@@ -26,18 +27,21 @@ from sqlalchemy.orm import Session
 from app.api.problems import ProblemError, conflict, forbidden, not_found
 from app.auth.access import can_treat, viewer, visible_to
 from app.auth.audit import Caller
+from app.auth.principals import Principal
+from app.auth.revocation import RevocationRegistry
 from app.auth.tokens import find_token
 from app.config import Settings
 from app.db.enums import Role
 from app.db.models import Patient
+from app.schemas.common import DB_ID_MAX
 
 M = TypeVar("M")
 
 bearer = HTTPBearer(auto_error=False, description="token from POST /api/v1/auth/login")
 
 
-async def get_db(request: Request) -> AsyncIterator[Session]:
-    """One session per request; the handler commits its unit of work."""
+def get_db(request: Request) -> Iterator[Session]:
+    """One session per request (in a worker thread); the handler commits its unit of work."""
     with request.app.state.session_factory() as session:
         yield session
 
@@ -50,9 +54,15 @@ async def get_hasher(request: Request) -> PasswordHasher:
     return request.app.state.hasher
 
 
+async def get_revocations(request: Request) -> RevocationRegistry:
+    """Where routes announce that access ended (after their commit)."""
+    return request.app.state.revocations
+
+
 Db = Annotated[Session, Depends(get_db)]
 AppSettings = Annotated[Settings, Depends(get_settings)]
 Hasher = Annotated[PasswordHasher, Depends(get_hasher)]
+Revocations = Annotated[RevocationRegistry, Depends(get_revocations)]
 
 
 def unauthenticated(detail: str) -> ProblemError:
@@ -61,7 +71,7 @@ def unauthenticated(detail: str) -> ProblemError:
     )
 
 
-async def get_caller(
+def get_caller(
     request: Request,
     db: Db,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
@@ -72,8 +82,13 @@ async def get_caller(
     token = find_token(db, credentials.credentials)
     if token is None:
         raise unauthenticated("the token is invalid, expired or revoked")
+    user = token.user
+    request.app.state.principals.remember(  # for e-stops without the database
+        credentials.credentials,
+        Principal(token.id, user.id, user.role, user.full_name, token.expires_at),
+    )
     client = request.client.host if request.client else None
-    return Caller(user=token.user, client=client, token_id=token.id)
+    return Caller(user=user, client=client, token_id=token.id)
 
 
 CurrentCaller = Annotated[Caller, Depends(get_caller)]
@@ -101,8 +116,12 @@ _READABLE = {  # per role, built once: the check runs on most requests
 }
 
 
-async def readable_patient(
-    db: Db, caller: CurrentCaller, patient_id: Annotated[int, Path(ge=1)]
+def readable_patient(
+    request: Request,
+    db: Db,
+    caller: CurrentCaller,
+    patient_id: Annotated[int, Path(ge=1, le=DB_ID_MAX)],
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
 ) -> Patient:
     """The patient of the path, if the caller may see it (404 otherwise, existence hidden);
     existence and access in one query."""
@@ -111,6 +130,8 @@ async def readable_patient(
     ).first()
     if patient is None:
         raise not_found("patient", patient_id)
+    if credentials is not None:
+        request.app.state.principals.saw_patient(credentials.credentials, patient.id)
     return patient
 
 

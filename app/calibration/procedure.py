@@ -45,7 +45,7 @@ from app.sessions.manager import enter_range
 from app.sessions.programs import toward
 from device.contract import FINGER_IDS, FingerConfig, FingerLimits, Mode
 from device.geometry import FingerGeometry
-from device.interface import Device, DeviceError, HostSample
+from device.interface import ControlProbe, Device, DeviceError, HostSample
 
 APPROACH_SPEED_MM_S = 10.0
 STEP_S = 0.05
@@ -290,8 +290,13 @@ class CalibrationRuns:
     while ``holding``; captured ones are kept (without the device) until accepted, cancelled
     or :data:`RUN_TTL_S` old."""
 
-    def __init__(self, hub: DeviceHub) -> None:
+    def __init__(
+        self, hub: DeviceHub, guard: Callable[[str], ControlProbe] | None = None
+    ) -> None:
         self.hub = hub
+        # The stall guard of a run's hold (docs/safety.md "Host stall guard"): the finger is
+        # held between requests, so only the event loop's progress is watched.
+        self.guard = guard
         self._lock = threading.Lock()
         self._runs: dict[int, CalibrationRun] = {}
 
@@ -312,6 +317,8 @@ class CalibrationRuns:
         conn = self.hub.acquire(device_row.id, device_row.connection_url, device_row.baudrate,
                                 holder)  # fmt: skip
         dev = conn.device
+        if self.guard is not None:
+            dev.guard(self.guard(f"calibration run {run_id}"))
         try:
             info = dev.info
             channel = FINGER_IDS.index(finger)
@@ -326,6 +333,7 @@ class CalibrationRuns:
             try:
                 dev.set_mode(FINGER_IDS.index(finger), Mode.IDLE)
             finally:
+                dev.guard(None)
                 self.hub.release(device_row.id, holder)
             raise
         run = CalibrationRun(
@@ -372,6 +380,7 @@ class CalibrationRuns:
             with contextlib.suppress(DeviceError, FutureTimeout):
                 run.device.set_mode(run.channel, Mode.IDLE).result(ACK_TIMEOUT_S)
         finally:
+            run.device.guard(None)
             self.hub.release(run.device_id, run.holder)
 
     def end(self, run: CalibrationRun) -> None:

@@ -65,6 +65,7 @@ from app.sessions.devices import (
 )
 from app.sessions.emg_program import EmgProgram, emg_source
 from app.sessions.fanout import Broadcaster
+from app.sessions.liveness import ControlGuard, LoopMonitor
 from app.sessions.persistence import EventRecord, SessionRecorder
 from app.sessions.programs import Program, build_program
 from app.sessions.runner import Request, SessionRunner
@@ -229,22 +230,35 @@ class SessionManager:
         session_factory: sessionmaker[Session],
         settings: Settings,
         hub: DeviceHub | None = None,
+        record_factory: sessionmaker[Session] | None = None,
     ) -> None:
         self.session_factory = session_factory
+        # Telemetry, events and e-stop records: their own connections, never the requests'
+        # pool (a burst of requests must not hold up what a session stores).
+        self.record_factory = record_factory or session_factory
         self.settings = settings
         self.hub = hub or DeviceHub()
-        self.chunk_writer = ChunkWriter(session_factory)
+        self.chunk_writer = ChunkWriter(self.record_factory)
         self.loop: asyncio.AbstractEventLoop | None = None
+        self.loop_monitor = LoopMonitor()
         self._lock = threading.Lock()
         self._runners: dict[int, SessionRunner] = {}
         self._broadcasters: dict[int, Broadcaster] = {}
         self._devices: dict[int, int] = {}  # session id -> leased device id
+        self._patients: dict[int, int] = {}  # session id -> patient id
 
     # --- lookup ---------------------------------------------------------------------------------
 
     def bind_loop(self, loop: asyncio.AbstractEventLoop) -> None:
         """The event loop that serves the viewers (set at application start-up)."""
         self.loop = loop
+
+    def guard(self, what: str, *, own_progress: bool = True) -> ControlGuard:
+        """The stall guard of a motor path (``docs/safety.md`` "Host stall guard"): its own
+        progress and, once the loop monitor runs, the event loop's."""
+        loop = self.loop_monitor if self.loop_monitor.running else None
+        return ControlGuard(what, loop, self.settings.control_stall_s,
+                            own_progress=own_progress)  # fmt: skip
 
     def runner(self, session_id: int) -> SessionRunner | None:
         with self._lock:
@@ -268,6 +282,11 @@ class SessionManager:
         if b is not None:
             b.publish_event(message)
             b.close()
+
+    def patient_of(self, session_id: int) -> int | None:
+        """The patient of live session ``session_id`` (None: not live here)."""
+        with self._lock:
+            return self._patients.get(session_id)
 
     def live_ids(self) -> list[int]:
         with self._lock:
@@ -461,7 +480,7 @@ class SessionManager:
             program.attach_stream(broadcaster.publish_telemetry)
         session_id = s.id
         recorder = SessionRecorder(
-            self.session_factory,
+            self.record_factory,
             session_id,
             tuple(f.value for f in Finger if f in channels),
             broadcaster.publish_event,
@@ -472,6 +491,7 @@ class SessionManager:
         runner = SessionRunner(
             session_id, conn.device, channels, program, recorder, broadcaster,
             flush_s=self.settings.telemetry_flush_s, on_end=self._ended,
+            guard=self.guard(f"session {session_id} runner"),
         )  # fmt: skip
         started = recorder.event(
             EventRecord(EventKind.STATE, "started", t_s=0.0, actor_user_id=actor_user_id,
@@ -487,6 +507,7 @@ class SessionManager:
         with self._lock:
             self._runners[session_id] = runner
             self._devices[session_id] = s.device_id  # type: ignore[assignment]
+            self._patients[session_id] = s.patient_id
         runner.start()
 
     def _ended(self, runner: SessionRunner) -> None:
@@ -496,6 +517,7 @@ class SessionManager:
             self._runners.pop(sid, None)
             self._broadcasters.pop(sid, None)
             device_id = self._devices.pop(sid, None)
+            self._patients.pop(sid, None)
         if device_id is not None:
             self.hub.release(device_id, f"session {sid}")
 
@@ -530,25 +552,35 @@ class SessionManager:
         answer, _committed = runner.estop(actor_user_id, who)
         return wait_ack(answer)
 
-    def estop_device(self, device_id: int, actor_user_id: int, who: str) -> tuple[
-        bool, bool, str | None, int | None
+    def estop_device_now(self, device_id: int, actor_user_id: int | None, who: str) -> tuple[
+        bool, Future[None] | None, str | None, int | None
     ]:  # fmt: skip
-        """Emergency stop of a device, whatever it is doing: (connected, acknowledged, error,
-        the session it aborted). A session on it is aborted through its runner."""
+        """Emergency stop of a device, whatever it is doing, without waiting: (connected,
+        the device's answer, the error of a refused send, the session it aborts). A session
+        on it is aborted through its runner. Touches no database."""
         with self._lock:
             sid = next((s for s, d in self._devices.items() if d == device_id), None)
         runner = self.runner(sid) if sid is not None else None
         if runner is not None:
             answer, _ = runner.estop(actor_user_id, who)
-            return (True, *wait_ack(answer), sid)
+            return True, answer, None, sid
         conn = self.hub.connection(device_id)
         if conn is None:
-            return False, False, None, None
+            return False, None, None, None
         try:
-            answer = conn.device.estop()
+            return True, conn.device.estop(), None, None
         except DeviceError as err:
-            return True, False, str(err), None
-        return (True, *wait_ack(answer), None)
+            return True, None, str(err), None
+
+    def estop_device(self, device_id: int, actor_user_id: int, who: str) -> tuple[
+        bool, bool, str | None, int | None
+    ]:  # fmt: skip
+        """:meth:`estop_device_now`, waiting for the answer: (connected, acknowledged,
+        error, the session it aborted)."""
+        connected, answer, error, sid = self.estop_device_now(device_id, actor_user_id, who)
+        if answer is None:
+            return connected, False, error, sid
+        return (connected, *wait_ack(answer), sid)
 
     def shutdown(self) -> None:
         """Abort every live session (fingers IDLE), then disconnect the devices."""

@@ -14,6 +14,13 @@ aborted`` (with the reason). Every telemetry sample of the device (the 20 Hz hos
 4. append the sample to the chunk being filled, hand a full chunk (``flush_s``) to the
    recorder, and publish the sample to the viewers.
 
+The thread wakes at least every :data:`WAKE_S` without telemetry too: it stamps its guard
+(:class:`~app.sessions.liveness.ControlGuard`, which the driver asks before every heartbeat:
+a runner or an event loop stalled for ``stall_s`` has the board emergency-stopped, see
+``docs/safety.md`` "Host stall guard"), serves requests, and turns fault reports into alarms
+at once: a lost link is an alarm on every viewer when the driver detects it, not when the
+link returns. The driver's fault callback wakes it at once for that.
+
 Nothing on this path waits for the database or a viewer: chunks and events go to the
 :class:`~app.sessions.persistence.SessionRecorder` thread, live messages to the
 :class:`~app.sessions.fanout.Broadcaster`. Pause holds the fingers where they are
@@ -38,6 +45,7 @@ from typing import Any
 
 from app.db.enums import EventKind, EventPriority, Finger, SessionState
 from app.sessions.fanout import Broadcaster
+from app.sessions.liveness import ControlGuard
 from app.sessions.persistence import POSE_MISSING_RAD, ChunkBuffer, EventRecord, Row
 from app.sessions.persistence import SessionRecorder as Recorder
 from app.sessions.programs import Observation, Program, Step
@@ -48,6 +56,7 @@ from device.interface import Device, DeviceFault, HostSample, LinkLostError, Nac
 log = logging.getLogger(__name__)
 
 MAX_STEP_S = 0.1  # a stalled runner slows the program instead of jumping its references
+WAKE_S = 0.05  # the runner's longest sleep without telemetry (guard stamp, requests, faults)
 LINK_SILENCE_S = 3.0
 HOST_FAULTS = frozenset({FaultCode.NONE, FaultCode.LINK_LOST})
 
@@ -90,6 +99,7 @@ class SessionRunner:
         flush_s: float = 0.5,
         link_silence_s: float = LINK_SILENCE_S,
         on_end: Callable[[SessionRunner], None] = lambda r: None,
+        guard: ControlGuard | None = None,
     ) -> None:
         self.session_id = session_id
         self.device = device
@@ -101,21 +111,24 @@ class SessionRunner:
         self.flush_s = flush_s
         self.link_silence_s = link_silence_s
         self.on_end = on_end
+        self.guard = guard or ControlGuard(f"session {session_id} runner", None)
         self.state = SessionState.RUNNING
         self.phase = program.phase
         self.t_s = 0.0
         self.samples = 0
         self.estopped = False
+        self._alarms = 0  # fault reports announced live (their alarm_id)
         self._t0: float | None = None
         self._dt = 0.0  # session time since the program last stepped
         self._last_obs: dict[Finger, Observation] = {}
         self._buffer = ChunkBuffer(tuple(f.value for f in self.fingers))
-        self._samples: queue.SimpleQueue[tuple[float, HostSample]] = queue.SimpleQueue()
+        # telemetry as (wall time, sample); (wall time, None) wakes the thread for a fault
+        self._samples: queue.SimpleQueue[tuple[float, HostSample | None]] = queue.SimpleQueue()
         self._requests: queue.SimpleQueue[tuple[Request, Future[SessionState]]] = (
             queue.SimpleQueue()
         )
         self._pending_cmds: list[Future[None]] = []
-        self._unsubscribe: Callable[[], None] | None = None
+        self._unsubscribe: list[Callable[[], None]] = []
         self._thread = threading.Thread(
             target=self._run, name=f"session-{session_id}-runner", daemon=True
         )
@@ -126,7 +139,13 @@ class SessionRunner:
     def start(self) -> None:
         """Begin consuming telemetry (the running state is already committed)."""
         self.device.faults()  # reports from before this session are not its own
-        self._unsubscribe = self.device.subscribe(lambda s: self._samples.put((time.time(), s)))
+        put = self._samples.put
+        self._unsubscribe = [
+            self.device.subscribe(lambda s: put((time.time(), s))),
+            self.device.subscribe_faults(lambda _f: put((time.time(), None))),
+        ]
+        self.guard.progress()
+        self.device.guard(self.guard)
         self._thread.start()
 
     def request(self, req: Request) -> Future[SessionState]:
@@ -161,10 +180,21 @@ class SessionRunner:
 
     def _run(self) -> None:
         try:
+            last_sample = time.monotonic()
             while self.state not in TERMINAL:
+                self.guard.progress()
+                batch = []
                 try:
-                    first = self._samples.get(timeout=self.link_silence_s)
+                    batch.append(self._samples.get(timeout=WAKE_S))
+                    while True:
+                        batch.append(self._samples.get_nowait())
                 except queue.Empty:
+                    pass
+                samples = [(w, s) for w, s in batch if s is not None]
+                now = time.monotonic()
+                if samples:
+                    last_sample = now
+                elif now - last_sample > self.link_silence_s:
                     self._finish(
                         SessionState.ABORTED,
                         f"no telemetry from the device for {self.link_silence_s:g} s",
@@ -172,28 +202,23 @@ class SessionRunner:
                         priority=EventPriority.ALARM,
                     )
                     break
-                batch = [first]
-                while True:
-                    try:
-                        batch.append(self._samples.get_nowait())
-                    except queue.Empty:
-                        break
-                self._tick(batch)
+                self._tick(samples)
         except Exception as err:  # a bug must still leave the device safe and the session ended
             log.exception("session %s runner failed", self.session_id)
             if self.state not in TERMINAL:
                 self._finish(SessionState.ABORTED, f"service error: {err!r}", None,
                              priority=EventPriority.ALARM)  # fmt: skip
         finally:
-            self.device.release_keepalive()
-            if self._unsubscribe is not None:
-                self._unsubscribe()
+            self.device.guard(None)
+            for unsubscribe in self._unsubscribe:
+                unsubscribe()
             self.program.close()
             self.ended.set()
             self.on_end(self)
 
     def _tick(self, batch: list[tuple[float, HostSample]]) -> None:
-        self.device.keepalive()  # the board's heartbeat needs a living control path
+        """One wake-up: record ``batch`` (maybe empty), serve requests and faults, and step
+        the program if telemetry arrived."""
         for wall, sample in batch:
             self._record(wall, sample)
         obs = self._last_obs
@@ -206,7 +231,7 @@ class SessionRunner:
         self._check_commands()
         if self.state in TERMINAL:
             return
-        if self.state is SessionState.RUNNING and len(obs) == len(self.fingers):
+        if batch and self.state is SessionState.RUNNING and len(obs) == len(self.fingers):
             self._apply(self.program.step(min(MAX_STEP_S, self._dt), obs))
 
     def _record(self, wall: float, sample: HostSample) -> None:
@@ -337,19 +362,27 @@ class SessionRunner:
         return None
 
     def _fault_event(self, fault: DeviceFault) -> None:
+        """A fault report as an alarm: on every viewer's stream at once (``alarm``, before
+        the database has it), then stored as an event carrying the same ``alarm_id``."""
         finger = self._finger_of(fault)
         kind = EventKind.ALARM if fault.code is FaultCode.LINK_LOST else EventKind.FAULT
-        self._event(
-            EventRecord(
-                kind,
-                f"{fault.code.name}: {fault.detail}",
-                EventPriority.ALARM,
-                self.t_s,
-                finger,
-                {"code": fault.code.name, "from_device": fault.from_device,
-                 "board_channel": fault.finger},
-            )
+        self._alarms += 1
+        record = EventRecord(
+            kind,
+            f"{fault.code.name}: {fault.detail}",
+            EventPriority.ALARM,
+            self.t_s,
+            finger,
+            {"code": fault.code.name, "from_device": fault.from_device,
+             "board_channel": fault.finger, "alarm_id": self._alarms},
         )  # fmt: skip
+        self.broadcaster.publish_event(
+            json.dumps({"type": "alarm", "kind": kind.value, "priority": record.priority.value,
+                        "finger": finger.value if finger else None, "t_s": self.t_s,
+                        "message": record.message, "data": record.data,
+                        "state": self.state.value})
+        )  # fmt: skip
+        self._event(record)
 
     def _handle_requests(self, obs: Mapping[Finger, Observation]) -> None:
         while True:

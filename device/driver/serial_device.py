@@ -23,6 +23,10 @@ Three background threads own the link:
   the board's watchdog trips at most ``alive_timeout_s + heartbeat_period_s + 0.25 s`` after
   the last sign of life; a killed process or a cut link stops them at once. Over ``sim://``
   (simulated clock, inline writes) the reader sends the heartbeats, with the same gate.
+  A host that needs a tighter bound installs a *guard* (:meth:`SerialDevice.guard`): a probe
+  of its control path asked at every check (every half heartbeat period, 25 ms); while it
+  reports a stall, heartbeats stop and, once per stall, the board is emergency-stopped at
+  once (``docs/safety.md``, "Host stall guard").
 
 The caller's thread only validates, encodes and enqueues (``docs/protocol.md``, "Host driver").
 """
@@ -52,6 +56,7 @@ from device.interface import (
     TARE_DURATION_S,
     TARE_MAX_STD_N,
     ConnectError,
+    ControlProbe,
     Device,
     DeviceConfigError,
     DeviceError,
@@ -196,6 +201,9 @@ class SerialDevice(Device):
         self._control_alive: float | None = None  # last keepalive(); None: no control loop
         self.heartbeats_sent = 0
         self.heartbeats_withheld = 0  # periods without a heartbeat: the control path was stale
+        self._guard: ControlProbe | None = None
+        self._guard_tripped = False  # the current stall has already e-stopped the board
+        self.guard_stops = 0  # e-stops sent by the guard
         self._write_error: str | None = None
         self._inline_writes = False
         self._stats = LinkStats()
@@ -446,6 +454,12 @@ class SerialDevice(Device):
         alone again, as before the first :meth:`keepalive`."""
         self._control_alive = None
 
+    def guard(self, probe: ControlProbe | None) -> None:
+        """Install (or, with ``None``, remove) the host's control-path guard: see
+        :meth:`Device.guard` and the module doc."""
+        self._guard_tripped = False
+        self._guard = probe
+
     def now(self) -> float:
         return self._clock.now()
 
@@ -555,12 +569,14 @@ class SerialDevice(Device):
     # ------------------------------------------------------------------ heartbeat thread
 
     def _heartbeater(self) -> None:
-        """HEARTBEAT every period while the control path is alive (module doc). Written by
-        this thread itself when nothing is queued (one thread wake, not two), else queued
-        behind the frames numbered before it, so SEQ stays in order on the wire."""
-        while not self._stop.wait(self._heartbeat_period):
+        """HEARTBEAT every period while the control path is alive (module doc). Wakes every
+        half period, so a guard's stall is acted on within 25 ms; a heartbeat goes out when
+        the last is at least 0.75 periods old (one every second wake-up). Written by this
+        thread itself when nothing is queued (one thread wake, not two), else queued behind
+        the frames numbered before it, so SEQ stays in order on the wire."""
+        while not self._stop.wait(self._heartbeat_period * 0.5):
             now = self._clock.now()
-            if not self._heartbeat_due(now, self._heartbeat_period * 0.5):
+            if not self._heartbeat_due(now, self._heartbeat_period * 0.75):
                 continue
             with self._tx_lock:
                 frame = encode_message(Heartbeat(), next(self._tx_seq) & 0xFFFF)
@@ -575,6 +591,9 @@ class SerialDevice(Device):
         ``alive_timeout_s``. Counts what it decides."""
         if self._state is not LinkState.CONNECTED or self._handshaking or self._port is None:
             return False
+        if not self._guard_allows():
+            self.heartbeats_withheld += 1
+            return False
         if now - self._last_heartbeat < min_gap_s:
             return False
         control = self._control_alive
@@ -586,6 +605,32 @@ class SerialDevice(Device):
         self._last_heartbeat = now
         self.heartbeats_sent += 1
         return True
+
+    def _guard_allows(self) -> bool:
+        """Whether the installed guard (if any) finds the control path alive. On the first
+        check of a stall: the board is emergency-stopped and a host WATCHDOG fault naming the
+        probe's reason is reported (once per stall; a probe that raises counts as one)."""
+        probe = self._guard
+        if probe is None:
+            return True
+        try:
+            reason = probe()
+        except Exception as err:  # a broken probe is no proof of life
+            reason = f"the control-path probe failed: {err!r}"
+        if reason is None:
+            self._guard_tripped = False
+            return True
+        if not self._guard_tripped:
+            self._guard_tripped = True
+            self.guard_stops += 1
+            with contextlib.suppress(DeviceError):
+                self.estop()
+            self._emit_fault(
+                DeviceFault(self._clock.now(), None, FaultCode.WATCHDOG,
+                            f"host control path stalled: {reason}; the board was "
+                            "emergency-stopped", False)
+            )  # fmt: skip
+        return False
 
     def _write(self, frame: bytes) -> None:
         with self._port_lock:

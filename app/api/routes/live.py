@@ -13,20 +13,32 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+from datetime import datetime
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Path, Request, WebSocket, WebSocketDisconnect
+from fastapi import APIRouter, Depends, Path, Request, WebSocket, WebSocketDisconnect
 from fastapi.concurrency import run_in_threadpool
+from fastapi.security import HTTPAuthorizationCredentials
 from sqlalchemy import select
 
-from app.api.deps import CurrentCaller, Db, ReadablePatient, owned
-from app.api.problems import conflict, forbidden
+from app.api.deps import CurrentCaller, Db, ReadablePatient, bearer, owned
+from app.api.estop import (
+    await_ack,
+    principal_for,
+    principal_of,
+    record_estop,
+    require_patient_access,
+)
+from app.api.problems import conflict, forbidden, not_found
 from app.auth import audit
 from app.auth.access import can_see_patient, can_treat
+from app.auth.principals import Principal
+from app.auth.stream_guard import StreamGuard
 from app.auth.tokens import find_token
 from app.db.enums import AuditAction, SessionState
 from app.db.models import Patient, Prescription, SessionEvent, TherapySession, User
 from app.metrics.outcomes import summarize
+from app.schemas.common import DB_ID_MAX
 from app.schemas.live import EstopOut, LiveOut, SessionStart, SessionStop, ViewerOut
 from app.schemas.metrics import SessionSummary
 from app.schemas.sessions import SessionOut
@@ -36,10 +48,13 @@ from app.sessions.runner import Request as RunnerRequest
 from app.sessions.states import TERMINAL
 
 router = APIRouter(prefix="/patients/{patient_id}/sessions", tags=["live sessions"])
-SessionId = Annotated[int, Path(ge=1)]
+SessionId = Annotated[int, Path(ge=1, le=DB_ID_MAX)]
 AUTH_TIMEOUT_S = 10.0
 HELLO_EVENTS = 20
 WS_POLICY_VIOLATION = 1008
+WS_MESSAGE_TOO_BIG = 1009
+MAX_WS_MESSAGE_BYTES = 4096  # a viewer sends only {"token": ...} and {"type": "estop"}
+StreamPatientId = Annotated[int, Path(ge=1, le=DB_ID_MAX)]
 
 
 def manager_of(request: Request | WebSocket) -> SessionManager:
@@ -133,21 +148,42 @@ for _action in _CONTROL_DOCS:
     _control_route(_action)
 
 
-def _who(caller: CurrentCaller) -> str:
-    return f"{caller.role} {caller.user.full_name} (user {caller.id})"
+def _not_live(request: Request, principal: Principal, patient_id: int, session_id: int) -> None:
+    """Why session ``session_id`` of ``patient_id`` cannot be e-stopped here (always
+    raises): 404 if the caller may not see it or it does not exist, else 409."""
+    with request.app.state.record_factory() as db:
+        user = db.get(User, principal.user_id)
+        s = db.get(TherapySession, session_id)
+        if user is None or not can_see_patient(db, user, patient_id) or (
+            s is None or s.patient_id != patient_id
+        ):
+            raise not_found("session", session_id)
+    raise conflict(f"session {session_id} is not running in this service")
 
 
 @router.post("/{session_id}/estop", response_model=EstopOut)
-def estop_session(
-    session_id: SessionId, patient: ReadablePatient, caller: CurrentCaller, db: Db,
+async def estop_session(
+    session_id: SessionId,
+    patient_id: Annotated[int, Path(ge=1, le=DB_ID_MAX)],
     request: Request,
-) -> EstopOut:  # fmt: skip
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
+) -> EstopOut:
     """Emergency stop: the device stops at once (every finger to its safe state, latched);
-    the session is aborted with the reason. Any viewer who may see the session may do it."""
-    s = owned(db, TherapySession, session_id, patient, "session")
-    acked, error = manager_of(request).estop(s.id, caller.id, _who(caller))
-    _audit(db, caller, s, "estop", device_acknowledged=acked)
-    return EstopOut(session_id=s.id, device_acknowledged=acked, error=error)
+    the session is aborted with the reason. Any viewer who may see the session may do it.
+    The device is told before anything touches the database, and the request never waits
+    behind others (docs/safety.md, "Emergency stop path")."""
+    principal = await principal_of(request, credentials)
+    manager = manager_of(request)
+    runner = manager.runner(session_id)
+    if runner is None or manager.patient_of(session_id) != patient_id:
+        await asyncio.to_thread(_not_live, request, principal, patient_id, session_id)
+    await require_patient_access(request, principal, patient_id)
+    answer, _committed = runner.estop(principal.user_id, principal.who)  # type: ignore[union-attr]
+    acked, error = await await_ack(answer)
+    client = request.client.host if request.client else None
+    await record_estop(request.app, principal, client, "therapy_session", session_id,
+                       patient_id, {"device_acknowledged": acked})  # fmt: skip
+    return EstopOut(session_id=session_id, device_acknowledged=acked, error=error)
 
 
 @router.get("/{session_id}/live", response_model=LiveOut)
@@ -182,20 +218,19 @@ def live_status(
 
 
 @router.get("/{session_id}/summary", response_model=SessionSummary)
-async def session_summary(
+def session_summary(
     session_id: SessionId, patient: ReadablePatient, caller: CurrentCaller, db: Db
 ) -> SessionSummary:
     """The outcome measures: stored once the session has ended; before that, the measures
     of what has been stored so far."""
-    # On the event loop (one of the two most read endpoints: no worker-thread hop; see
-    # docs/service-design.md "API latency"): a lookup, the audit insert and its commit.
-    # Measures of a session not yet ended are computed from its samples in a worker thread.
+    # A worker thread: a lookup, the audit insert and its commit; measures of a session not
+    # yet ended are computed from its samples.
     s = owned(db, TherapySession, session_id, patient, "session")
     audit.record_read(db, caller, "session_summary", s.id, patient.id)
     db.commit()
     if s.state in TERMINAL and s.summary:
         return SessionSummary.model_validate(s.summary)
-    return SessionSummary.model_validate(await run_in_threadpool(summarize, db, s))
+    return SessionSummary.model_validate(summarize(db, s))
 
 
 # --- the WebSocket stream -----------------------------------------------------------------------
@@ -203,8 +238,9 @@ async def session_summary(
 
 def _authorise(
     ws: WebSocket, token: str, patient_id: int, session_id: int
-) -> tuple[int, dict[str, Any], list[str], bool] | str:
-    """(user id, session JSON, recent event messages, terminal) or the refusal text."""
+) -> tuple[int, int, datetime, dict[str, Any], list[str], bool] | str:
+    """(user id, token id, token expiry, session JSON, recent event messages, terminal) or
+    the refusal text."""
     with ws.app.state.session_factory() as db:
         row = find_token(db, token)
         if row is None:
@@ -231,6 +267,8 @@ def _authorise(
         msgs = [event_message(e, s.state) for e in reversed(events)]
         return (
             user.id,
+            row.id,
+            row.expires_at,
             SessionOut.model_validate(s).model_dump(mode="json"),
             msgs,
             (s.state in TERMINAL),
@@ -244,15 +282,21 @@ def _state_of(ws: WebSocket, session_id: int) -> SessionState | None:
 
 
 @router.websocket("/{session_id}/stream")
-async def stream(ws: WebSocket, patient_id: int, session_id: int) -> None:
+async def stream(ws: WebSocket, patient_id: StreamPatientId, session_id: SessionId) -> None:
     """Live telemetry and events. Send ``{"token": "..."}`` first (browsers cannot set
     headers on WebSockets); then the server sends ``hello`` (the session and its recent
     events) and streams ``telemetry``, ``event`` and ``dropped`` messages until the session
-    ends. A viewer may send ``{"type": "estop"}`` (answered with ``estop_result``)."""
+    ends. A viewer may send ``{"type": "estop"}`` (answered with ``estop_result``). When the
+    viewer's access ends (logout, token revoked or expired, account deactivated, unassigned
+    from the patient: ``app/auth/stream_guard.py``) it gets ``access_revoked`` with the
+    reason and the stream closes with 1008 within 1 s."""
     await ws.accept()
     try:
-        first = await asyncio.wait_for(ws.receive_json(), AUTH_TIMEOUT_S)
-    except (TimeoutError, WebSocketDisconnect, json.JSONDecodeError, KeyError):
+        first = await asyncio.wait_for(_receive_message(ws), AUTH_TIMEOUT_S)
+    except MessageTooBigError as exc:
+        await _close(ws, WS_MESSAGE_TOO_BIG, str(exc))
+        return
+    except (TimeoutError, WebSocketDisconnect, MalformedMessageError, RuntimeError):
         await _close(ws, WS_POLICY_VIOLATION, 'send {"token": ...} first')
         return
     token = first.get("token") if isinstance(first, dict) else None
@@ -264,7 +308,7 @@ async def stream(ws: WebSocket, patient_id: int, session_id: int) -> None:
         await ws.send_json({"type": "error", "detail": auth})
         await _close(ws, WS_POLICY_VIOLATION, auth)
         return
-    user_id, session, recent, terminal = auth
+    user_id, token_id, expires_at, session, recent, terminal = auth
     manager = manager_of(ws)
     broadcaster = manager.broadcaster(session_id) if not terminal else None
     viewer = broadcaster.add_viewer(user_id) if broadcaster is not None else None
@@ -279,13 +323,23 @@ async def stream(ws: WebSocket, patient_id: int, session_id: int) -> None:
             broadcaster.remove_viewer(viewer)
             await _close(ws, 1000, "the session has ended")
             return
+    guard: StreamGuard = ws.app.state.stream_guard
+    watch = guard.open(token_id, user_id, patient_id, expires_at)
     sender = asyncio.create_task(broadcaster.serve(viewer, ws.send_text))
-    receiver = asyncio.create_task(_receive(ws, manager, session_id, user_id, broadcaster,
-                                            viewer))  # fmt: skip
-    done, pending = await asyncio.wait({sender, receiver}, return_when=asyncio.FIRST_COMPLETED)
+    receiver = asyncio.create_task(_receive(ws, manager, session_id, patient_id, token,
+                                            broadcaster, viewer))  # fmt: skip
+    done, pending = await asyncio.wait({sender, receiver, watch.ended},
+                                       return_when=asyncio.FIRST_COMPLETED)  # fmt: skip
     for task in pending:
         task.cancel()
+    guard.close(watch)
     broadcaster.remove_viewer(viewer)
+    if watch.ended in done:  # access ended: say why, then close
+        await asyncio.gather(sender, return_exceptions=True)  # no send of it still in flight
+        with contextlib.suppress(RuntimeError, WebSocketDisconnect, OSError):
+            await ws.send_json({"type": "access_revoked", "detail": watch.ended.result()})
+        await _close(ws, WS_POLICY_VIOLATION, watch.ended.result())
+        return
     if sender in done and not sender.cancelled() and sender.exception() is None:
         why = sender.result()
         if why == "overflowed":
@@ -295,46 +349,77 @@ async def stream(ws: WebSocket, patient_id: int, session_id: int) -> None:
 
 
 async def _receive(
-    ws: WebSocket, manager: SessionManager, session_id: int, user_id: int, broadcaster: Any,
-    viewer: Any,
+    ws: WebSocket, manager: SessionManager, session_id: int, patient_id: int, token: str,
+    broadcaster: Any, viewer: Any,
 ) -> None:  # fmt: skip
     """Messages from the viewer: ``estop``; anything else is ignored."""
     while True:
         try:
-            msg = await ws.receive_json()
-        except (json.JSONDecodeError, KeyError):
+            msg = await _receive_message(ws)
+        except MessageTooBigError as exc:
+            await _close(ws, WS_MESSAGE_TOO_BIG, str(exc))
+            return
+        except MalformedMessageError:  # not JSON, binary, or nested too deep: ignored
             continue
         except (WebSocketDisconnect, RuntimeError):
             return
         if isinstance(msg, dict) and msg.get("type") == "estop":
             broadcaster.expect_answer(viewer)  # the stop ends the session before it returns
-            result = await run_in_threadpool(_ws_estop, ws, manager, session_id, user_id)
+            result = await _ws_estop(ws, manager, session_id, patient_id, token)
             broadcaster.answer(viewer, json.dumps({"type": "estop_result", **result}))
 
 
-def _ws_estop(ws: WebSocket, manager: SessionManager, session_id: int, user_id: int) -> dict:
+async def _ws_estop(
+    ws: WebSocket, manager: SessionManager, session_id: int, patient_id: int, token: str
+) -> dict[str, Any]:
+    """A viewer's e-stop, on the loop: the device first, the audit entry afterwards (the
+    viewer was authorised for this session when the stream opened)."""
     try:
         runner = manager.runner(session_id)
         if runner is None:
             raise conflict(f"session {session_id} is not running in this service")
-        with ws.app.state.session_factory() as db:
-            user = db.get(User, user_id)
-            who = f"{user.role} {user.full_name} (user {user_id})" if user else f"user {user_id}"
-        acked, error = manager.estop(session_id, user_id, who)
+        principal = await principal_for(ws.app, token)
+        answer, _committed = runner.estop(principal.user_id, principal.who)
+        acked, error = await await_ack(answer)
     except Exception as err:  # reported to the viewer, never raised into the socket
         return {"device_acknowledged": False, "error": str(err)}
-    with ws.app.state.session_factory() as db:
-        user = db.get(User, user_id)
-        s = db.get(TherapySession, session_id)
-        if user is not None and s is not None:
-            caller = audit.Caller(user=user, client=ws.client.host if ws.client else None)
-            audit.record(db, caller, AuditAction.UPDATE, "therapy_session", s.id, s.patient_id,
-                         detail={"action": "estop", "device_acknowledged": acked,
-                                 "via": "stream"})  # fmt: skip
-            db.commit()
+    await record_estop(ws.app, principal, ws.client.host if ws.client else None,
+                       "therapy_session", session_id, patient_id,
+                       {"device_acknowledged": acked, "via": "stream"})  # fmt: skip
     return {"device_acknowledged": acked, "error": error}
 
 
 async def _close(ws: WebSocket, code: int, reason: str) -> None:
     with contextlib.suppress(RuntimeError):  # already closed by the client
         await ws.close(code=code, reason=reason[:120])
+
+
+class MalformedMessageError(ValueError):
+    """A viewer's message that is not one JSON text frame the stream can read."""
+
+
+class MessageTooBigError(MalformedMessageError):
+    """A viewer's message over :data:`MAX_WS_MESSAGE_BYTES` (closed with 1009)."""
+
+
+async def _receive_message(ws: WebSocket) -> Any:
+    """The viewer's next message, parsed: a text frame of at most
+    :data:`MAX_WS_MESSAGE_BYTES` bytes holding JSON. A bigger one raises
+    :class:`MessageTooBigError` unread; a binary frame, text that is not JSON or JSON nested
+    deeper than the parser's recursion limit raise :class:`MalformedMessageError`; a disconnect
+    raises ``WebSocketDisconnect``."""
+    message = await ws.receive()
+    if message["type"] == "websocket.disconnect":
+        raise WebSocketDisconnect(message.get("code", 1000), message.get("reason"))
+    text = message.get("text")
+    size = len(text) if text is not None else len(message.get("bytes") or b"")
+    if size > MAX_WS_MESSAGE_BYTES or (
+        text is not None and len(text.encode("utf-8", "surrogatepass")) > MAX_WS_MESSAGE_BYTES
+    ):
+        raise MessageTooBigError(f"messages are limited to {MAX_WS_MESSAGE_BYTES} bytes")
+    if text is None:
+        raise MalformedMessageError("binary frames are not read")
+    try:
+        return json.loads(text)
+    except (ValueError, RecursionError) as exc:
+        raise MalformedMessageError(f"not JSON: {exc}") from None

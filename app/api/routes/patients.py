@@ -14,6 +14,7 @@ from app.api.deps import (
     CurrentCaller,
     Db,
     ReadablePatient,
+    Revocations,
     StaffCaller,
     TreatablePatient,
     flush,
@@ -22,12 +23,14 @@ from app.api.pagination import Page, Paging, fetch_page_rows
 from app.api.problems import field_error, invalid
 from app.auth import audit
 from app.auth.access import viewer, visible_to
+from app.auth.revocation import PatientAccessRemoved
 from app.db.enums import AuditAction, Role
 from app.db.models import Patient, PatientTherapist, User
+from app.schemas.common import DB_ID_MAX
 from app.schemas.patients import AccountLink, PatientCreate, PatientOut, PatientUpdate
 
 router = APIRouter(prefix="/patients", tags=["patients"])
-UserId = Annotated[int, Path(ge=1)]
+UserId = Annotated[int, Path(ge=1, le=DB_ID_MAX)]
 
 
 _LIST_KEYS = [k for k in PatientOut.model_fields if k != "therapist_ids"]
@@ -53,7 +56,7 @@ _THERAPISTS = (
 
 
 @router.get("", response_model=Page[PatientOut])
-async def list_patients(
+def list_patients(
     caller: CurrentCaller,
     db: Db,
     page: Paging,
@@ -62,8 +65,7 @@ async def list_patients(
     ] = None,
 ) -> Page[PatientOut]:
     """The patients the caller may see, by identifier."""
-    # On the event loop (the most read endpoint: no worker-thread hop; docs/service-design.md
-    # "API latency"): three indexed queries, the audit insert and its commit.
+    # Three indexed queries, the audit insert and its commit (docs/service-design.md).
     params = {**viewer(caller.user), "like": f"%{(q or '').lower()}%"}
     rows, total = fetch_page_rows(db, _LIST[(caller.role, bool(q))], page, params)
     therapists = _therapist_ids(db, [r.id for r in rows])
@@ -158,9 +160,14 @@ def assign_therapist(
 
 @router.delete("/{patient_id}/therapists/{therapist_id}", response_model=PatientOut)
 def unassign_therapist(
-    therapist_id: UserId, caller: AdminCaller, patient: ReadablePatient, db: Db
+    therapist_id: UserId,
+    caller: AdminCaller,
+    patient: ReadablePatient,
+    db: Db,
+    revocations: Revocations,
 ) -> PatientOut:
-    """Remove a therapist from the patient (idempotent; every request is audited)."""
+    """Remove a therapist from the patient (idempotent; every request is audited); the
+    therapist's open live streams of the patient close."""
     link = db.get(PatientTherapist, (patient.id, therapist_id))
     if link is not None:
         db.delete(link)
@@ -174,15 +181,23 @@ def unassign_therapist(
         detail={"changed": link is not None},
     )
     db.commit()
+    if link is not None:
+        revocations.announce(PatientAccessRemoved(therapist_id, patient.id))
     db.refresh(patient)
     return PatientOut.of(patient)
 
 
 @router.put("/{patient_id}/account", response_model=PatientOut)
 def link_account(
-    body: AccountLink, caller: AdminCaller, patient: ReadablePatient, db: Db
+    body: AccountLink,
+    caller: AdminCaller,
+    patient: ReadablePatient,
+    db: Db,
+    revocations: Revocations,
 ) -> PatientOut:
-    """Link the patient record to a patient-role login (or unlink with null)."""
+    """Link the patient record to a patient-role login (or unlink with null); the login
+    linked before loses access (its open live streams of the patient close)."""
+    before = patient.account_user_id
     if body.user_id is not None:
         _user_of_role(db, body.user_id, Role.PATIENT, "user_id")
     patient.account_user_id = body.user_id
@@ -197,4 +212,6 @@ def link_account(
         detail={"fields": ["account_user_id"], "user_id": body.user_id},
     )
     db.commit()
+    if before is not None and before != body.user_id:
+        revocations.announce(PatientAccessRemoved(before, patient.id))
     return PatientOut.of(patient)

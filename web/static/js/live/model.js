@@ -62,6 +62,9 @@ export class LiveModel {
       case "telemetry":
         this.telemetry(msg);
         break;
+      case "alarm": // a fault at detection, before it is stored (then an event, same alarm_id)
+        this.addEvent({ ...msg, live: true });
+        break;
       case "event":
         this.addEvent(msg);
         if (msg.state) this.setState(msg.state);
@@ -126,6 +129,16 @@ export class LiveModel {
   }
 
   addEvent(ev) {
+    const alarmId = ev.data && ev.data.alarm_id;
+    if (!ev.live && alarmId !== undefined) {
+      // the stored form of an alarm shown live: replace it in place of a second entry
+      const i = this.events.findIndex((e) => e.live && e.data && e.data.alarm_id === alarmId);
+      if (i >= 0) {
+        this.events[i] = ev;
+        this.emit("event", ev);
+        return;
+      }
+    }
     this.events.push(ev);
     if (this.events.length > MAX_EVENTS) this.events.splice(0, this.events.length - MAX_EVENTS);
     this.emit("event", ev);
