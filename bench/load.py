@@ -111,8 +111,9 @@ class Http:
     """One keep-alive HTTP/1.1 connection to ``host:port`` (opened on first use, closed and
     reopened after a timeout or a failure). Cheap: a request is one write and a few reads."""
 
-    def __init__(self, host: str, port: int, token: str | None = None) -> None:
-        self.host, self.port = host, port
+    def __init__(self, host: str, port: int, token: str | None = None,
+                 timeout_s: float = ANSWER_TIMEOUT_S) -> None:  # fmt: skip
+        self.host, self.port, self.timeout_s = host, port, timeout_s
         self._auth = f"Authorization: Bearer {token}\r\n" if token else ""
         self.reader: asyncio.StreamReader | None = None
         self.writer: asyncio.StreamWriter | None = None
@@ -128,10 +129,11 @@ class Http:
         self.reader = self.writer = None
 
     async def request(
-        self, method: str, path: str, body: str | None = None,
-        timeout_s: float = ANSWER_TIMEOUT_S,
+        self, method: str, path: str, body: str | None = None, timeout_s: float | None = None,
     ) -> tuple[int, dict[str, str], bytes]:  # fmt: skip
-        """(status, headers with lower-case names, body); :class:`NoAnswerError` otherwise."""
+        """(status, headers with lower-case names, body) within ``timeout_s`` (default the
+        connection's); :class:`NoAnswerError` otherwise."""
+        timeout_s = self.timeout_s if timeout_s is None else timeout_s
         try:
             async with asyncio.timeout(timeout_s):
                 if self.writer is None:
@@ -168,13 +170,13 @@ class Http:
         if "content-length" in headers:
             payload = await self.reader.readexactly(int(headers["content-length"]))
         elif headers.get("transfer-encoding", "").lower() == "chunked":
-            payload = b""
+            parts: list[bytes] = []
             for _ in range(100_000):  # bounded: a chunk per read
                 size = int((await self.reader.readuntil(b"\r\n")).split(b";")[0], 16)
-                payload += await self.reader.readexactly(size + 2)
+                parts.append((await self.reader.readexactly(size + 2))[:-2])  # data, CRLF
                 if size == 0:
                     break
-            payload = payload[:-2]
+            payload = b"".join(parts)
         elif status in (204, 304) or status < 200:
             payload = b""
         else:  # delimited by the connection's end
@@ -314,7 +316,10 @@ def quantile(sorted_values: list[float], q: float) -> float:
     pos = q * (len(sorted_values) - 1)
     lo = math.floor(pos)
     hi = min(lo + 1, len(sorted_values) - 1)
-    return sorted_values[lo] + (sorted_values[hi] - sorted_values[lo]) * (pos - lo)
+    a, b = sorted_values[lo], sorted_values[hi]
+    if pos == lo or a == b:
+        return a
+    return b if math.isinf(b) else a + (b - a) * (pos - lo)
 
 
 def run_worker() -> None:
@@ -679,9 +684,9 @@ async def health_probe(http: Http, t_start: float, t_end: float, out: dict[str, 
         t0 = time.perf_counter()
         try:
             status, _, _ = await http.request("GET", "/api/v1/health")
-        except NoAnswerError as err:
+        except NoAnswerError:
             out["unanswered"] = out.get("unanswered", 0) + 1
-            lat.append(1e3 * (time.perf_counter() - t0) if err.timeout else math.nan)
+            lat.append(1e3 * ANSWER_TIMEOUT_S)  # no answer: as slow as the bound
             continue
         lat.append(1e3 * (time.perf_counter() - t0))
         if status != 200:
@@ -871,6 +876,14 @@ def estop_ms(e: dict[str, Any]) -> float:
     return float(e["seen_ms"]) if e["seen_ms"] is not None else 1e3 * ESTOP_SEEN_TIMEOUT_S
 
 
+def p99_of(estops: list[dict[str, Any]], key: str) -> float | None:
+    """p99 of one timing of the e-stops (one without it counts as infinite); None: none."""
+    if not estops:
+        return None
+    v = percentile([math.inf if e.get(key) is None else e[key] for e in estops], 99)
+    return round(v, 1) if math.isfinite(v) else None
+
+
 def backend_figures(rows: list[dict[str, Any]], stored: dict[str, Any]) -> dict[str, Any]:
     def rps(n: int) -> float:
         return statistics.median(r["rps"] for r in rows if r["n"] == n)
@@ -879,7 +892,7 @@ def backend_figures(rows: list[dict[str, Any]], stored: dict[str, Any]) -> dict[
     health = [v for r in rows for v in r["health_ms"]]
     lives = [r["live_min"] for r in rows if r["live_min"] is not None]
     return {
-        "throughput_ratio_200_vs_20": round(rps(200) / rps(20), 3),
+        "throughput_ratio_200_vs_20": round(rps(200) / rps(20), 3) if rps(20) > 0 else None,
         "timeouts_500_clients": sum(r["timeouts"] + r["failed"] for r in rows if r["n"] == 500),
         "live_rate_min_under_load": min(lives) if lives else None,
         "telemetry_stored_fraction_under_load": round(stored["fraction"], 4),
@@ -891,6 +904,9 @@ def backend_figures(rows: list[dict[str, Any]], stored: dict[str, Any]) -> dict[
                    for n in CONCURRENCY},  # fmt: skip
         "estops": len(fired),
         "estops_not_seen": sum(1 for e in fired if e["seen_ms"] is None),
+        "estop_http_p99_ms": p99_of(fired, "http_ms"),
+        "estop_event_p99_ms": p99_of(fired, "event_ms"),
+        "estops_not_2xx": sum(1 for e in fired if e["status"] != 200),
         "load_client_cpu_share": {str(n): round(statistics.median(
             r["cpu_share"] for r in rows if r["n"] == n), 3) for n in CONCURRENCY},
         "service_cpu_share": {str(n): round(statistics.median(
@@ -1077,8 +1093,15 @@ def print_backend(b: dict[str, Any]) -> None:
               f"{100 * r['cpu_share']:>6.0f}% {100 * r['service_cpu']:>4.0f}% "
               f"{r['load']:>5.1f}")  # fmt: skip
         for e in r["estops"]:
-            if e["note"]:
-                print(f"     e-stop: {e['note']}")
+            if e["fired"]:
+                print("     e-stop: " + "; ".join(
+                    f"{label} {e[key]:.0f} ms" if e.get(key) is not None else f"{label} -"
+                    for label, key in (("PWM 0 in telemetry", "seen_ms"), ("HTTP answer",
+                                       "http_ms"), ("estop event", "event_ms"),
+                                       ("stream closed", "closed_ms")))
+                    + f"; status {e['status']}" + (f"; {e['note']}" if e["note"] else ""))
+            else:
+                print(f"     e-stop not fired: {e['note']}")
         for ex in r["examples"]:
             print(f"     no answer: {ex}")
         if st.get("503"):
@@ -1189,7 +1212,18 @@ def summary(backends: list[dict[str, Any]], stall_fig: dict[str, Any], pg_note: 
         figures["stall"] = {k: v for k, v in stall_fig.items() if k != "stall_to_safe_ms"}
     figures["run"] = {"quick": quick, "load_average_1min": round(os.getloadavg()[0], 1),
                       "cpus": os.cpu_count(), "backends": [b["name"] for b in backends]}
-    return figures
+    return finite(figures)
+
+
+def finite(obj: Any) -> Any:
+    """``obj`` with every NaN or infinite float as None (the last line is strict JSON)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [finite(v) for v in obj]
+    return obj
 
 
 if __name__ == "__main__":
