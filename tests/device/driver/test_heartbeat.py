@@ -180,3 +180,48 @@ def test_a_killed_host_process_lets_the_watchdog_trip(board):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_a_guard_reporting_a_stall_has_the_board_emergency_stopped_at_once(board):
+    """A host guard (Device.guard) that reports a stall: the driver e-stops the board at its
+    next check (every 25 ms) instead of waiting for the board's 0.25 s watchdog, reports one
+    host WATCHDOG fault naming the reason, and withholds heartbeats while the stall lasts."""
+    server, link, endpoint = board
+    dev = driven(endpoint)
+    try:
+        stalled: list[float] = []
+        dev.guard(lambda: "the test's control loop made no progress" if stalled else None)
+        time.sleep(0.5)
+        assert watchdog_trips(dev) == [] and board_fault(server, link) is FaultCode.NONE
+        assert dev.guard_stops == 0
+        withheld = dev.heartbeats_withheld
+        stalled.append(time.monotonic())
+        wait_until(lambda: board_fault(server, link) is FaultCode.ESTOP, timeout_s=2.0)
+        took = time.monotonic() - stalled[0]
+        assert took < 0.1, f"stopped {took:.3f} s after the guard reported the stall"
+        time.sleep(0.3)  # the stall goes on: still one stop, no heartbeat
+        assert dev.guard_stops == 1
+        host = [f for f in watchdog_trips(dev) if not f.from_device]
+        assert len(host) == 1 and "no progress" in host[0].detail
+        assert dev.heartbeats_withheld > withheld + 5
+        wait_until(lambda: dev.latest().fingers[0].raw.pwm == 0.0)
+    finally:
+        dev.guard(None)
+        dev.close()
+
+
+def test_a_guard_that_raises_counts_as_a_stall(board):
+    """A broken probe is no proof of life: the board is stopped."""
+    server, link, endpoint = board
+    dev = driven(endpoint)
+    try:
+        def broken() -> str | None:
+            raise RuntimeError("probe bug")
+
+        dev.guard(broken)
+        wait_until(lambda: board_fault(server, link) is FaultCode.ESTOP, timeout_s=2.0)
+        host = [f for f in watchdog_trips(dev) if not f.from_device]
+        assert host and "probe bug" in host[0].detail
+    finally:
+        dev.guard(None)
+        dev.close()
