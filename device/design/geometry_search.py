@@ -812,7 +812,8 @@ def _stop_errors(geom: FingerGeometry, sol: Any, stroke: float, stops: F64) -> F
     h = 1e-6
 
     def est(a: F64, b: F64) -> F64:
-        return calibrate_proximal(geom, a, b, motion.c2)[0]
+        # Along the motion's own c2 (a derivative, not a reading): no travel check.
+        return calibrate_proximal(geom, a, b, motion.c2, check_range=False)[0]
 
     lx, qb = motion.l_x, motion.q_B
     err = fit.quantisation_error(

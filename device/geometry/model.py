@@ -32,7 +32,31 @@ from dataclasses import dataclass, field, replace
 from importlib import resources
 from typing import Any
 
+from device.geometry.errors import (
+    GeometryError,
+    LinkLengthError,
+    PhalanxLengthError,
+    UnknownFingerError,
+)
+
 FINGERS: tuple[str, ...] = ("index", "middle", "ring", "little")
+# The link lengths (mm) of tab:constants_* and tab:results_* that ``with_links`` replaces.
+LINK_LENGTHS: tuple[str, ...] = (
+    "l_KH", "l_KB", "l_GH", "l_AB", "l_GF", "l_EJ", "l_ED", "l_CI", "l_EF", "l_CD", "l_BC",
+)  # fmt: skip
+
+
+def _positive_mm(what: str, value: object, error: type[GeometryError]) -> float:
+    """``value`` as a finite, positive float (mm), else ``error`` naming ``what``."""
+    if isinstance(value, str | bytes | bool):
+        raise error(f"{what} must be a number of mm, got {value!r}")
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise error(f"{what} must be a number of mm, got {value!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise error(f"{what} must be finite and positive, got {value!r} mm")
+    return v
 
 
 def _polar(length: float, angle: float) -> complex:
@@ -183,14 +207,33 @@ class FingerGeometry:
         return abs(self.distal_F)
 
     def with_phalanges(self, proximal: float, middle: float) -> FingerGeometry:
-        """The same hardware fitted to a patient with the given phalanx lengths (mm)."""
-        if not (proximal > 0 and middle > 0):
-            raise ValueError(f"phalanx lengths must be positive, got {proximal}, {middle} mm")
-        return replace(self, l_proximal=float(proximal), l_middle=float(middle))
+        """The same hardware fitted to a patient with the given phalanx lengths (mm).
+
+        Raises :class:`PhalanxLengthError` naming the length that is not a finite, positive
+        number (``sec:anatomy``: the model proximal phalanx is web height + bone).
+        """
+        return replace(
+            self,
+            l_proximal=_positive_mm("proximal phalanx length", proximal, PhalanxLengthError),
+            l_middle=_positive_mm("middle phalanx length", middle, PhalanxLengthError),
+        )
 
     def with_links(self, **lengths: float) -> FingerGeometry:
-        """A copy with some link lengths replaced (design search), e.g. ``l_EJ=40``."""
-        return replace(self, **{k: float(v) for k, v in lengths.items()})
+        """A copy with some link lengths replaced (design search), e.g. ``l_EJ=40``.
+
+        Raises :class:`LinkLengthError` for a name that is not one of :data:`LINK_LENGTHS`
+        (`tab:constants_*`, `tab:results_*`) or a length that is not finite and positive.
+        """
+        unknown = sorted(set(lengths) - set(LINK_LENGTHS))
+        if unknown:
+            raise LinkLengthError(
+                f"not link lengths: {', '.join(unknown)}; expected some of "
+                + ", ".join(LINK_LENGTHS)
+            )
+        checked = {
+            k: _positive_mm(f"link length {k}", v, LinkLengthError) for k, v in lengths.items()
+        }
+        return replace(self, **checked)
 
     @property
     def optimised_lengths(self) -> dict[str, float]:
@@ -249,8 +292,13 @@ class FingerGeometry:
 
 
 def load_finger(finger: str) -> FingerGeometry:
-    """Load the geometry of ``finger`` (index, middle, ring, little) for its design hand."""
+    """Load the geometry of ``finger`` (index, middle, ring, little) for its design hand.
+
+    Raises :class:`UnknownFingerError` for another name.
+    """
     if finger not in FINGERS:
-        raise ValueError(f"unknown finger {finger!r}; expected one of {', '.join(FINGERS)}")
+        raise UnknownFingerError(
+            f"unknown finger {finger!r}; expected one of {', '.join(FINGERS)}"
+        )
     text = resources.files("device.geometry").joinpath(f"data/{finger}.json").read_text()
     return FingerGeometry.from_dict(json.loads(text))

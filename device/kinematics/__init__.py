@@ -15,6 +15,7 @@ from device.kinematics.differential import (
 from device.kinematics.errors import (
     AssemblyError,
     ConvergenceError,
+    InvalidInputError,
     KinematicsError,
     SensorRangeError,
     SingularConfigurationError,
@@ -33,6 +34,7 @@ __all__ = [
     "AssemblyError",
     "ConvergenceError",
     "FingerState",
+    "InvalidInputError",
     "KinematicsError",
     "SensorRangeError",
     "SingularConfigurationError",

@@ -26,7 +26,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from device.geometry import FingerGeometry
-from device.kinematics.errors import AssemblyError, SensorRangeError, first_bad
+from device.kinematics.errors import AssemblyError, first_bad
+from device.kinematics.inputs import as_arrays, check_readings
 from device.kinematics.loops import body_points
 
 F64 = NDArray[np.float64]
@@ -110,21 +111,13 @@ def forward_analytical(
 
     Broadcasts over arrays; a large batch is computed ``block`` samples at a time (the
     same result, twice as fast as one pass whose temporaries overflow the cache). Raises
-    :class:`SensorRangeError` for a stroke outside ``[0, l_max]`` (when ``check_range``) and
+    :class:`SensorRangeError` for a non-finite reading or a stroke outside ``[0, l_max]``
+    (when ``check_range``), :class:`InvalidInputError` for inputs that do not broadcast, and
     :class:`AssemblyError` when a triangle of the chain cannot close, naming the first such
     sample of the whole batch; never returns NaN.
     """
-    l_x = np.asarray(l_x, dtype=float)
-    q_B = np.asarray(q_B, dtype=float)
-    l_x, q_B = np.broadcast_arrays(l_x, q_B)
-    bad = ~np.isfinite(l_x) | ~np.isfinite(q_B)
-    if check_range:
-        bad |= (l_x < -1e-9) | (l_x > geom.limits.l_max + 1e-9)
-    if np.any(bad):
-        raise SensorRangeError(
-            f"stroke outside 0..{geom.limits.l_max:g} mm or non-finite input at "
-            + first_bad(bad, l_x, q_B, names=("l_x_mm", "q_B_rad"))
-        )
+    l_x, q_B = as_arrays(("l_x", "q_B"), l_x, q_B)
+    check_readings(geom, l_x, q_B, check_range=check_range)
     flat_l, flat_q = l_x.ravel(), q_B.ravel()
     n = flat_l.size
     if n <= block:

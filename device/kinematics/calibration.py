@@ -15,22 +15,36 @@ from numpy.typing import ArrayLike, NDArray
 from device.geometry import FingerGeometry
 from device.kinematics.analytical import FingerState, forward_analytical
 from device.kinematics.errors import AssemblyError, first_bad
+from device.kinematics.inputs import as_arrays, check_slider2
 from device.kinematics.loops import body_points
 
 F64 = NDArray[np.float64]
 
 
 def calibrate_proximal(
-    geom: FingerGeometry, l_x: ArrayLike, q_B: ArrayLike, c2: ArrayLike | None = None
+    geom: FingerGeometry,
+    l_x: ArrayLike,
+    q_B: ArrayLike,
+    c2: ArrayLike | None = None,
+    *,
+    check_range: bool = True,
 ) -> tuple[F64, FingerState]:
     """Proximal length ``l_LM`` (mm) and pose from ``(l_x mm, q_B rad)`` with slider 2 at ``c2``.
 
-    ``c2`` defaults to the geometry's calibration stop. Raises :class:`AssemblyError` when no
-    proximal length makes slider 2 reach ``c2`` for these measurements.
+    ``c2`` (mm from M) defaults to the geometry's calibration stop. Raises
+    :class:`AssemblyError` naming ``c2`` for a non-finite or negative stop and, with
+    ``check_range``, one beyond slider 2's travel ``c2_max`` (`eq:opt`; the quadratic below
+    only sees ``c2**2``, so a negative stop would give the length of its mirror image), and
+    when no proximal length makes slider 2 reach ``c2`` for these measurements;
+    :class:`SensorRangeError` for readings :func:`forward_analytical` refuses;
+    :class:`InvalidInputError` for inputs that do not broadcast.
     """
-    c2 = np.asarray(geom.c2_stop if c2 is None else c2, dtype=float)
+    l_x, q_B, c2 = as_arrays(
+        ("l_x", "q_B", "c2"), l_x, q_B, geom.c2_stop if c2 is None else c2
+    )
+    check_slider2(geom, c2, check_range=check_range)
     # The chain up to q1 does not depend on l_LM; use any length to get I, J and q1.
-    state = forward_analytical(geom, l_x, q_B)
+    state = forward_analytical(geom, l_x, q_B, check_range=check_range)
     b = body_points(geom, state.q_K, state.q_B, state.q_D)
     J = b["J"]
     u1 = np.exp(-1j * state.q1)
@@ -39,26 +53,28 @@ def calibrate_proximal(
     bad = disc < 0
     if np.any(bad):
         raise AssemblyError(
-            f"slider 2 cannot be at {float(np.max(c2)):g} mm for these readings at "
-            + first_bad(bad, state.l_x, state.q_B, names=("l_x_mm", "q_B_rad"))
+            "slider 2 cannot be at c2 for these readings at "
+            + first_bad(bad, state.l_x, state.q_B, c2, names=("l_x_mm", "q_B_rad", "c2_mm"))
         )
     l_LM = p - np.sqrt(disc)
     bad = l_LM <= 0
     if np.any(bad):
         raise AssemblyError(
-            f"slider 2 at {float(np.max(c2)):g} mm would need a non-positive proximal length at "
-            + first_bad(bad, l_LM, names=("l_LM_mm",))
+            "slider 2 at c2 would need a non-positive proximal length at "
+            + first_bad(bad, c2, l_LM, names=("c2_mm", "l_LM_mm"))
         )
     M = l_LM * u1
     jm = J - M
-    q12 = np.angle((np.sqrt(np.abs(jm) ** 2 - geom.h2**2) + 1j * geom.h2) * np.conj(jm))
+    # |J - M|^2 = c2^2 + h2^2 by construction: the pin's offset along the middle phalanx is
+    # c2 itself (sqrt(|jm|^2 - h2^2) rounds to NaN at c2 = 0).
+    q12 = np.angle((c2 + 1j * geom.h2) * np.conj(jm))
     q2 = np.angle(np.exp(1j * (q12 - state.q1)))
     pose = FingerState(
         q1=state.q1,
         q2=q2,
         l_x=state.l_x,
         c1=state.c1,
-        c2=np.broadcast_to(c2, np.shape(l_LM)).astype(float),
+        c2=c2.copy(),
         q_B=state.q_B,
         q_D=state.q_D,
         q_G=state.q_G,

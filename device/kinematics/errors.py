@@ -27,6 +27,13 @@ class ConvergenceError(KinematicsError):
     """An iterative solve did not converge to the requested tolerance."""
 
 
+class InvalidInputError(KinematicsError):
+    """An argument is refused before any computation: non-finite, of the wrong shape or
+    outside its domain, where it is neither a sensor reading (:class:`SensorRangeError`) nor
+    a pose or slider position (:class:`UnreachablePoseError`): a force, a Jacobian, a joint
+    state handed in, a grid step, or inputs that do not broadcast to one shape."""
+
+
 def first_bad(mask, *arrays, names: tuple[str, ...] = ()) -> str:  # type: ignore[no-untyped-def]
     """Describe the first flagged sample of a vectorised call, e.g. ``sample 3 (l_x=51.0)``."""
     import numpy as np

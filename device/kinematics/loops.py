@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from device.geometry import FingerGeometry
+from device.kinematics.inputs import check_state
 
 STATE_NAMES: tuple[str, ...] = ("l_x", "c1", "c2", "q_B", "q_D", "q_G", "q_K", "q_N")
 N_STATE = 8
@@ -95,10 +96,18 @@ def loop_residuals(
     """The 8 loop-closure residuals (mm) of `eq:loop1`..`eq:loop4`, shape (..., 8).
 
     Order: loop-1 x, y; loop-2 x, y; loop-3 x, y; loop-4 x, y. Zero when assembled.
+    Raises :class:`~device.kinematics.InvalidInputError` for a state ``x`` not (..., 8), a
+    pose ``q`` not (..., 2), non-finite entries or a non-positive ``l_LM`` (mm).
     """
-    x = np.asarray(x, dtype=float)
-    q = np.asarray(q, dtype=float)
-    lp = geom.l_proximal if l_LM is None else np.asarray(l_LM, dtype=float)
+    x, q, lp = check_state(x, q, l_LM, STATE_NAMES)
+    return residuals(geom, x, q, l_LM=lp)
+
+
+def residuals(
+    geom: FingerGeometry, x: NDArray[np.float64], q: NDArray[np.float64], l_LM: ArrayLike | None
+) -> NDArray[np.float64]:
+    """:func:`loop_residuals` without the input checks (the solvers' inner loop)."""
+    lp = geom.l_proximal if l_LM is None else l_LM
     l_x, c1, c2, q_B, q_D, q_G, q_K, q_N = np.moveaxis(x, -1, 0)
     q1, q2 = np.moveaxis(q, -1, 0)
     b = body_points(geom, q_K, q_B, q_D)
@@ -123,11 +132,18 @@ def loop_jacobians(
     """Partial derivatives of :func:`loop_residuals`.
 
     Returns ``(dR/dx, dR/dq, dR/dl_LM)`` with shapes (..., 8, 8), (..., 8, 2), (..., 8).
-    Columns of ``dR/dx`` follow :data:`STATE_NAMES`.
+    Columns of ``dR/dx`` follow :data:`STATE_NAMES`. Refuses its inputs as
+    :func:`loop_residuals` does.
     """
-    x = np.asarray(x, dtype=float)
-    q = np.asarray(q, dtype=float)
-    lp = geom.l_proximal if l_LM is None else np.asarray(l_LM, dtype=float)
+    x, q, lp = check_state(x, q, l_LM, STATE_NAMES)
+    return jacobians(geom, x, q, l_LM=lp)
+
+
+def jacobians(
+    geom: FingerGeometry, x: NDArray[np.float64], q: NDArray[np.float64], l_LM: ArrayLike | None
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`loop_jacobians` without the input checks (the solvers' inner loop)."""
+    lp = geom.l_proximal if l_LM is None else l_LM
     l_x, c1, c2, q_B, q_D, q_G, q_K, q_N = np.moveaxis(x, -1, 0)
     q1, q2 = np.moveaxis(q, -1, 0)
     b = body_points(geom, q_K, q_B, q_D)

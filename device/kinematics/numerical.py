@@ -26,11 +26,18 @@ from device.geometry import FingerGeometry
 from device.kinematics.analytical import FingerState
 from device.kinematics.errors import (
     ConvergenceError,
+    InvalidInputError,
     SingularConfigurationError,
     UnreachablePoseError,
     first_bad,
 )
-from device.kinematics.loops import loop_jacobians, loop_residuals
+from device.kinematics.inputs import (
+    as_arrays,
+    check_finite_rows,
+    check_readings,
+    check_slider2,
+)
+from device.kinematics.loops import jacobians, residuals
 
 F64 = NDArray[np.float64]
 # Indices into z.
@@ -40,6 +47,7 @@ CALIB_UNKNOWNS = (8, 9, 10, 1, 4, 5, 6, 7)
 TOL_MM = 1e-11
 MAX_STEP_RAD = np.radians(6.0)
 MAX_STEP_MM = 4.0
+GUESS_NAMES = ("l_x", "c1", "c2", "q_B", "q_D", "q_G", "q_K", "q_N", "q1", "q2")
 
 
 def _split(z: F64) -> tuple[F64, F64, F64]:
@@ -50,8 +58,8 @@ def _residual_and_jacobian(
     geom: FingerGeometry, z: F64, unknowns: tuple[int, ...]
 ) -> tuple[F64, F64]:
     x, q, lp = _split(z)
-    r = loop_residuals(geom, x, q, lp)
-    Jx, Jq, Jl = loop_jacobians(geom, x, q, lp)
+    r = residuals(geom, x, q, lp)
+    Jx, Jq, Jl = jacobians(geom, x, q, lp)
     full = np.concatenate([Jx, Jq, Jl[..., None]], axis=-1)
     return r, full[..., list(unknowns)]
 
@@ -198,7 +206,7 @@ def inverse_kinematics(
     ``enforce_limits`` a pose whose stroke or slider travel leaves `eq:opt`'s ranges raises
     :class:`UnreachablePoseError`.
     """
-    q1, q2 = np.broadcast_arrays(np.asarray(q1, dtype=float), np.asarray(q2, dtype=float))
+    q1, q2 = as_arrays(("q1", "q2"), q1, q2)
     bad = ~np.isfinite(q1) | ~np.isfinite(q2)
     if np.any(bad):
         raise UnreachablePoseError(
@@ -215,28 +223,54 @@ def inverse_kinematics(
     return state
 
 
-def forward_numerical(geom: FingerGeometry, l_x: ArrayLike, q_B: ArrayLike) -> FingerState:
-    """Finger pose from ``(l_x mm, q_B rad)`` by Newton on the loop equations (batched)."""
-    l_x, q_B = np.broadcast_arrays(np.asarray(l_x, dtype=float), np.asarray(q_B, dtype=float))
+def forward_numerical(
+    geom: FingerGeometry, l_x: ArrayLike, q_B: ArrayLike, *, check_range: bool = True
+) -> FingerState:
+    """Finger pose from ``(l_x mm, q_B rad)`` by Newton on the loop equations (batched).
+
+    The readings are refused as by :func:`~device.kinematics.forward_analytical`:
+    :class:`SensorRangeError` for a non-finite reading or (``check_range``) a stroke outside
+    the actuator's travel ``0..l_max`` mm (`eq:opt`), naming the first such sample.
+    """
+    l_x, q_B = as_arrays(("l_x", "q_B"), l_x, q_B)
+    check_readings(geom, l_x, q_B, check_range=check_range)
     targets = np.stack([l_x, q_B], -1)
     z = _continue(geom, targets, (0, 3), FK_UNKNOWNS, np.array([MAX_STEP_MM, MAX_STEP_RAD]))
     return _state(z)
 
 
 def forward_numerical_scipy(
-    geom: FingerGeometry, l_x: float, q_B: float, guess: FingerState | None = None
+    geom: FingerGeometry,
+    l_x: float,
+    q_B: float,
+    guess: FingerState | None = None,
+    *,
+    check_range: bool = True,
 ) -> FingerState:
     """Scalar numerical FK with ``scipy.optimize.root`` (the thesis' host-side approach).
 
     ``guess`` is a nearby state (e.g. the previous sample of a stream). Without it the solve
     is continued from the home state in steps of at most 4 mm / 6 deg, because a far initial
     guess converges to another assembly branch (the thesis: "the initial guess and the
-    finger pose should be close").
+    finger pose should be close"). The readings are refused as by :func:`forward_numerical`
+    (:class:`SensorRangeError`); non-scalar readings or a guess that is not one finite state
+    raise :class:`InvalidInputError`.
     """
+    lx_a, qb_a = as_arrays(("l_x", "q_B"), l_x, q_B)
+    if lx_a.shape != ():
+        raise InvalidInputError(
+            f"forward_numerical_scipy takes one reading (scalar l_x, q_B), got shape {lx_a.shape}"
+        )
+    check_readings(geom, lx_a, qb_a, check_range=check_range)
+    l_x, q_B = float(lx_a), float(qb_a)
     z = np.array(home_state(geom))
     if guess is not None:
-        z[:8] = np.asarray(guess.x, dtype=float)
-        z[8:10] = np.asarray(guess.q, dtype=float)
+        gx, gq = np.asarray(guess.x, dtype=float), np.asarray(guess.q, dtype=float)
+        if gx.shape != (8,) or gq.shape != (2,):
+            raise InvalidInputError(f"guess must be one state, got x {gx.shape}, q {gq.shape}")
+        check_finite_rows("guess", np.concatenate([gx, gq]), GUESS_NAMES)
+        z[:8] = gx
+        z[8:10] = gq
         n_steps = 1
     else:
         n_steps = max(
@@ -265,10 +299,22 @@ def forward_numerical_scipy(
 
 
 def calibrate_numerical(
-    geom: FingerGeometry, l_x: ArrayLike, q_B: ArrayLike, c2: ArrayLike
+    geom: FingerGeometry,
+    l_x: ArrayLike,
+    q_B: ArrayLike,
+    c2: ArrayLike,
+    *,
+    check_range: bool = True,
 ) -> tuple[F64, FingerState]:
-    """Proximal length ``l_LM`` (mm) and pose from ``(l_x, q_B, c2)`` (`tab:unique_calib`)."""
-    l_x, q_B, c2 = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (l_x, q_B, c2)))
+    """Proximal length ``l_LM`` (mm) and pose from ``(l_x, q_B, c2)`` (`tab:unique_calib`).
+
+    Refuses its inputs as :func:`~device.kinematics.calibrate_proximal` does: readings with
+    :class:`SensorRangeError`, a non-finite or negative ``c2`` or (``check_range``) one
+    beyond slider 2's travel ``c2_max`` mm with :class:`AssemblyError`.
+    """
+    l_x, q_B, c2 = as_arrays(("l_x", "q_B", "c2"), l_x, q_B, c2)
+    check_readings(geom, l_x, q_B, check_range=check_range)
+    check_slider2(geom, c2, check_range=check_range)
     targets = np.stack([l_x, q_B, c2], -1)
     z = _continue(
         geom, targets, (0, 3, 2), CALIB_UNKNOWNS, np.array([MAX_STEP_MM, MAX_STEP_RAD, MAX_STEP_MM])

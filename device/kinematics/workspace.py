@@ -16,6 +16,8 @@ from numpy.typing import NDArray
 from device.geometry import FingerGeometry
 from device.kinematics.analytical import FingerState
 from device.kinematics.differential import grasp_stability, jacobian
+from device.kinematics.errors import InvalidInputError, UnreachablePoseError, first_bad
+from device.kinematics.inputs import as_arrays, positive_step
 from device.kinematics.numerical import IK_UNKNOWNS, home_state, newton_masked
 
 F64 = NDArray[np.float64]
@@ -41,9 +43,14 @@ class GridSolution:
 def solve_grid(
     geom: FingerGeometry, q1_deg: F64, q2_deg: F64, step_deg: float = 5.0
 ) -> GridSolution:
-    """Solve IK on the grid ``q1_deg x q2_deg`` (degrees at this edge) with masks."""
-    q1 = np.radians(np.asarray(q1_deg, float))
-    q2 = np.radians(np.asarray(q2_deg, float))
+    """Solve IK on the grid ``q1_deg x q2_deg`` (degrees at this edge) with masks.
+
+    Raises :class:`UnreachablePoseError` for a non-finite grid angle and
+    :class:`InvalidInputError` for an axis that is not a non-empty 1-D array or a
+    ``step_deg`` that is not finite and positive.
+    """
+    step_deg = positive_step("step_deg", step_deg)
+    q1, q2 = (np.radians(_grid_axis(n, v)) for n, v in (("q1_deg", q1_deg), ("q2_deg", q2_deg)))
     Q1, Q2 = np.meshgrid(q1, q2, indexing="ij")
     home = np.array(home_state(geom))
     z = np.broadcast_to(home, Q1.shape + (home.size,)).copy()
@@ -108,6 +115,19 @@ def solve_grid(
     )
 
 
+def _grid_axis(name: str, values: F64) -> F64:
+    (axis,) = as_arrays((name,), values)
+    axis = np.atleast_1d(axis)
+    if axis.ndim != 1 or axis.size == 0:
+        raise InvalidInputError(f"{name} must be a non-empty 1-D array, got shape {axis.shape}")
+    bad = ~np.isfinite(axis)
+    if np.any(bad):
+        raise UnreachablePoseError(
+            f"non-finite grid angle {name} at " + first_bad(bad, axis, names=(name,))
+        )
+    return axis
+
+
 def jacobian_safe(geom: FingerGeometry, state: FingerState, ok: NDArray[np.bool_]) -> F64:
     """``J_A`` where ``ok``; identity elsewhere (those samples are masked out by the caller)."""
     J = np.broadcast_to(np.eye(2), ok.shape + (2, 2)).copy()
@@ -127,6 +147,7 @@ def natural_rom_deg(finger: str) -> tuple[float, float]:
 
 def workspace_coverage(geom: FingerGeometry, step_deg: float = 1.0) -> float:
     """Share of the natural MCP x PIP workspace (`tab:fingerrom` means) the device reaches."""
+    step_deg = positive_step("step_deg", step_deg)
     mcp, pip = natural_rom_deg(geom.finger)
     sol = solve_grid(
         geom, np.arange(0.0, mcp + 1e-9, step_deg), np.arange(0.0, pip + 1e-9, step_deg)
