@@ -59,6 +59,7 @@ import math
 import os
 import random
 import resource
+import signal
 import statistics
 import subprocess
 import sys
@@ -463,7 +464,7 @@ class LiveViewer:
                         self._changed.set()
                 elif msg["type"] == "dropped":
                     self.dropped += int(msg["count"])
-                elif msg["type"] == "event" and self.keep:
+                elif msg["type"] in ("event", "alarm") and self.keep:
                     self.events.append((perf, msg))
         except websockets.ConnectionClosed as err:
             self.ended = f"closed {err.rcvd.code if err.rcvd else '?'}"
@@ -1130,6 +1131,10 @@ def main() -> None:
         return
     from _common import emit, print_table
 
+    def terminated(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")  # the cleanup of every part runs
+
+    signal.signal(signal.SIGTERM, terminated)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="SQLite only, short windows (< 60 s)")
     ap.add_argument("--only", choices=["sqlite", "postgresql", "stall"],
