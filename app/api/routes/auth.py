@@ -5,10 +5,11 @@ from __future__ import annotations
 from fastapi import APIRouter, Request, Response
 from sqlalchemy import func, select
 
-from app.api.deps import AppSettings, CurrentCaller, Db, Hasher, unauthenticated
+from app.api.deps import AppSettings, CurrentCaller, Db, Hasher, Revocations, unauthenticated
 from app.api.problems import field_error, invalid
 from app.auth import audit
 from app.auth.passwords import verify_password
+from app.auth.revocation import TokensRevoked, UserTokensRevoked
 from app.auth.tokens import issue_token
 from app.db.base import utcnow
 from app.db.enums import AuditAction
@@ -44,13 +45,15 @@ def login(
 
 
 @router.post("/logout", status_code=204, response_class=Response)
-def logout(caller: CurrentCaller, db: Db) -> Response:
-    """Revoke the token this request carries."""
+def logout(caller: CurrentCaller, db: Db, revocations: Revocations) -> Response:
+    """Revoke the token this request carries (its open live streams close)."""
     row = db.get(AuthToken, caller.token_id)
     if row is not None:
         row.revoked_at = utcnow()
     audit.record(db, caller, AuditAction.LOGOUT, "user", caller.id)
     db.commit()
+    if row is not None:
+        revocations.announce(TokensRevoked(frozenset({row.id})))
     return Response(status_code=204)
 
 
@@ -62,9 +65,10 @@ def me(caller: CurrentCaller) -> UserOut:
 
 @router.post("/password", status_code=204, response_class=Response)
 def change_password(
-    body: PasswordChange, caller: CurrentCaller, db: Db, hasher: Hasher
+    body: PasswordChange, caller: CurrentCaller, db: Db, hasher: Hasher, revocations: Revocations
 ) -> Response:
-    """Change the caller's password; all the caller's tokens are revoked (log in again)."""
+    """Change the caller's password; all the caller's tokens are revoked (log in again) and
+    their open live streams close."""
     user = caller.user
     if not verify_password(hasher, user.password_hash, body.current_password):
         raise invalid(
@@ -77,4 +81,5 @@ def change_password(
             tok.revoked_at = now
     audit.record(db, caller, AuditAction.UPDATE, "user", caller.id, detail={"fields": ["password"]})
     db.commit()
+    revocations.announce(UserTokensRevoked(caller.id))
     return Response(status_code=204)

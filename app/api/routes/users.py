@@ -8,9 +8,15 @@ from fastapi import APIRouter, Path, Query
 from sqlalchemy import select
 
 from app.api.crud import get_or_404, page_of
-from app.api.deps import AdminCaller, Db, Hasher, flush
+from app.api.deps import AdminCaller, Db, Hasher, Revocations, flush
 from app.api.pagination import Page, Paging, fetch_page
 from app.auth import audit
+from app.auth.revocation import (
+    AccessEvent,
+    UserAccessChanged,
+    UserDeactivated,
+    UserTokensRevoked,
+)
 from app.db.base import utcnow
 from app.db.enums import AuditAction, Role
 from app.db.models import User
@@ -61,10 +67,17 @@ def get_user(user_id: UserId, caller: AdminCaller, db: Db) -> UserOut:
 
 @router.patch("/{user_id}", response_model=UserOut)
 def update_user(
-    user_id: UserId, body: UserUpdate, caller: AdminCaller, db: Db, hasher: Hasher
+    user_id: UserId,
+    body: UserUpdate,
+    caller: AdminCaller,
+    db: Db,
+    hasher: Hasher,
+    revocations: Revocations,
 ) -> UserOut:
-    """Rename, change role, (de)activate or reset the password; deactivation revokes tokens."""
+    """Rename, change role, (de)activate or reset the password; deactivation and a password
+    reset revoke the user's tokens (their open live streams close)."""
     user = get_or_404(db, User, user_id, "user")
+    was = (user.role, user.is_active)
     changes = body.model_dump(exclude_unset=True)
     for field in ("full_name", "role", "is_active"):
         if field in changes and changes[field] is not None:
@@ -80,4 +93,15 @@ def update_user(
         db, caller, AuditAction.UPDATE, "user", user.id, detail={"fields": sorted(changes)}
     )
     db.commit()
+    revocations.announce(*_access_events(user, was, body.password is not None))
     return UserOut.model_validate(user)
+
+
+def _access_events(user: User, was: tuple[Role, bool], password_reset: bool) -> list[AccessEvent]:
+    """What an update took away: ``was`` is the (role, active) before it."""
+    if was[1] and not user.is_active:
+        return [UserDeactivated(user.id)]
+    events: list[AccessEvent] = [UserTokensRevoked(user.id)] if password_reset else []
+    if user.role is not was[0]:
+        events.append(UserAccessChanged(user.id))
+    return events
