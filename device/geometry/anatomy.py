@@ -7,6 +7,10 @@ The model proximal phalanx of a finger is the web height plus the proximal bone
 
 from __future__ import annotations
 
+import math
+
+from device.geometry.errors import GeometryError, UnknownFingerError
+
 # tab:fingersize (Buryanov): mm.
 FINGER_SIZE_MM: dict[str, dict[str, float]] = {
     "index": {
@@ -49,6 +53,16 @@ FINGER_ROM_DEG: dict[str, dict[str, float]] = {
 
 
 def model_proximal_mm(finger: str, sds: float = 0.0) -> float:
-    """Model proximal phalanx length (web height + bone) at ``sds`` standard deviations, mm."""
+    """Model proximal phalanx length (web height + bone) at ``sds`` standard deviations, mm.
+
+    Raises :class:`UnknownFingerError` for a finger without a `tab:fingersize` row and
+    :class:`GeometryError` for a non-finite ``sds``.
+    """
+    if finger not in FINGER_SIZE_MM:
+        raise UnknownFingerError(
+            f"unknown finger {finger!r}; expected one of {', '.join(FINGER_SIZE_MM)}"
+        )
+    if isinstance(sds, str | bytes) or not math.isfinite(sds):
+        raise GeometryError(f"sds must be a finite number of standard deviations, got {sds!r}")
     s = FINGER_SIZE_MM[finger]
     return s["web_height"] + s["proximal_mean"] + sds * s["proximal_sd"]

@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from device.geometry import FingerGeometry
 from device.kinematics.errors import AssemblyError, first_bad
-from device.kinematics.inputs import as_arrays, check_readings
+from device.kinematics.inputs import as_arrays, check_readings, positive_count
 from device.kinematics.loops import body_points
 
 F64 = NDArray[np.float64]
@@ -118,6 +118,7 @@ def forward_analytical(
     """
     l_x, q_B = as_arrays(("l_x", "q_B"), l_x, q_B)
     check_readings(geom, l_x, q_B, check_range=check_range)
+    block = positive_count("block", block)
     flat_l, flat_q = l_x.ravel(), q_B.ravel()
     n = flat_l.size
     if n <= block:

@@ -10,6 +10,7 @@ valid range. Units: mm, rad, N, N*mm.
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Sequence
 
 import numpy as np
@@ -132,6 +133,17 @@ def positive_step(name: str, value: float) -> float:
         raise InvalidInputError(f"{name} must be finite and positive, got {value!r}")
     return v
 
+
+
+def positive_count(name: str, value: int) -> int:
+    """``value`` as a positive int (e.g. a block size), else :class:`InvalidInputError`."""
+    try:
+        n = operator.index(value)
+    except TypeError:
+        raise InvalidInputError(f"{name} must be an integer, got {value!r}") from None
+    if n < 1:
+        raise InvalidInputError(f"{name} must be at least 1, got {n}")
+    return n
 
 
 def check_finite_rows(name: str, arr: F64, labels: Sequence[str]) -> None:

@@ -78,3 +78,14 @@ def test_geometry_errors_stay_value_errors():
     """Callers that caught the plain ValueError (driver, emulator, design tools) still do."""
     for cls in (PhalanxLengthError, LinkLengthError, UnknownFingerError):
         assert issubclass(cls, GeometryError) and issubclass(cls, ValueError)
+
+
+def test_population_lengths_refuse_unknown_fingers_and_non_finite_sds():
+    from device.geometry.anatomy import model_proximal_mm
+
+    assert model_proximal_mm("index") == pytest.approx(15.52 + 39.78)  # tab:fingersize
+    with pytest.raises(UnknownFingerError, match="unknown finger 'thumb'"):
+        model_proximal_mm("thumb")
+    for bad in (math.nan, math.inf, "2"):
+        with pytest.raises(GeometryError, match="sds must be a finite number"):
+            model_proximal_mm("index", bad)

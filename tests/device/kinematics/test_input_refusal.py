@@ -273,3 +273,11 @@ def test_every_refusal_is_a_kinematics_error_and_a_value_error():
     """What the callers catch (app, driver, design tools)."""
     for cls in (InvalidInputError, SensorRangeError, AssemblyError, UnreachablePoseError):
         assert issubclass(cls, KinematicsError) and issubclass(cls, ValueError)
+
+
+@pytest.mark.parametrize("block", [0, -4096, 2.5, "4096"])
+def test_analytical_fk_refuses_a_block_that_is_not_a_positive_count(index, reading, block):
+    """Today ``block=0`` on a batch larger than a block fails inside ``range`` (ValueError)."""
+    l_x, q_B, _ = reading
+    with pytest.raises(InvalidInputError, match="block must be"):
+        forward_analytical(index, np.full(3, l_x), np.full(3, q_B), block=block)
