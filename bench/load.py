@@ -28,13 +28,18 @@ backend's own under ``sqlite`` / ``postgresql``):
   none within 10 s, or the connection failed before one (a fast 503 is an answer); the
   connection is then closed and a new one opened. Target 0.
 * ``live_rate_min_under_load``: worst complete 1-s bucket of the live viewer during any
-  window (telemetry messages; nominal 20); target >= 19.
+  window (telemetry messages; nominal 20); target >= 19. A live session that ends during a
+  window (e.g. aborted by a watchdog) counts 0 for the rest of it, the table says why, and
+  a new live session runs from the next window on.
 * ``telemetry_stored_fraction_under_load``: at the end the live session is stopped; the
   samples stored in ``telemetry_chunks`` (decoded) up to the session time of the runner's
-  last ``GET .../live`` over the samples it reported then; target 1.0.
+  last ``GET .../live`` (polled after every window) over the samples it reported then,
+  summed over the live sessions; target 1.0.
 * ``estop_p99_ms_under_load``: request sent -> PWM 0 seen in telemetry, over every e-stop
   of every window; an e-stop whose PWM 0 never shows in telemetry (within 5 s, or the
-  stream closed first) counts as 5000 ms. Target <= 150.
+  stream closed first) counts as 5000 ms. Target <= 150. Also printed per e-stop: the HTTP
+  answer, the stream's ``estop`` event and the stream's close after the request (the
+  backend objects carry ``estop_http_p99_ms`` and ``estop_event_p99_ms``).
 * ``health_p99_ms_under_load``: the health probe over every window; target <= 100.
 * ``stall_to_safe_ms``: in-process (a child process, ``--only stall``): the app made by
   ``app.main.create_app`` served by uvicorn in a thread on a temp SQLite, a passive session
@@ -42,10 +47,16 @@ backend's own under ``sqlite`` / ``postgresql``):
   stalled for 1 s (``loop.call_soon_threadsafe(time.sleep, 1.0)``), (b) the runner stalled
   for 1 s once (the program's ``step``); each from the stall's start to the first sample
   with every driven finger at ``pwm == 0`` (median of the repeats); the figure is the
-  larger. Not safe within 3 s counts as 3000 ms (``stall_*_never`` says so). Target <= 300.
+  larger. Not safe within 3 s counts as 3000 ms (``stall.*_never`` says so). Target <= 300.
+  The same child also times an e-stop request -> PWM 0 on the device's samples, without
+  load (``stall.estop_*``): the device side of the e-stop, for reference.
 
-Usage: ``python bench/load.py [--quick] [--only sqlite|postgresql|stall]``. ``--quick``:
-SQLite only, one short window per concurrency (< 60 s), the same keys. Everything started
+Usage: ``python bench/load.py [--quick] [--only sqlite|postgresql|stall] [--window S]``.
+The full run: every window 15 s after a 2 s warm-up, twice (interleaved), 3 e-stops per
+window, on both backends (~6 min). ``--quick``: SQLite only, one 3-s window per
+concurrency, one e-stop each, one stall of each kind (< 60 s), the same keys. The top-level
+figures are the worst over the backends run (``run.backends``); a PostgreSQL server that
+does not answer is reported in the table and as ``postgresql.skipped``. Everything started
 (service, load clients, PostgreSQL database) is stopped or dropped at the end, on error too.
 """
 
@@ -532,10 +543,26 @@ class Bench:
             "identifier": f"LOAD-P{k:03d}", "affected_hand": "left"}), 201)["id"]
             for k in range(49)]  # fmt: skip
         self.write_pid = patients[0]
-        self.live_sid = self.schedule(self.live_device)
-        check(c.http.post(f"/patients/{c.pid}/sessions/{self.live_sid}/start", json={}))
         self.ended_sid = 0  # set by the first e-stop (an aborted session with its summary)
-        self.live_status: dict[str, Any] = {}
+        # the live sessions: one, unless it ended during a window (the next one replaces it)
+        self.live: list[dict[str, Any]] = []
+        self.start_live()
+
+    def start_live(self) -> int:
+        """A new live session on the demo device (the previous one has ended)."""
+        c = self.clinic
+        sid = self.schedule(self.live_device)
+        self.check(c.http.post(f"/patients/{c.pid}/sessions/{sid}/start", json={}))
+        self.live.append({"sid": sid, "status": {}})
+        return sid
+
+    @property
+    def live_sid(self) -> int:
+        return int(self.live[-1]["sid"])
+
+    def session(self, sid: int) -> dict[str, Any]:
+        c = self.clinic
+        return dict(self.check(c.http.get(f"/patients/{c.pid}/sessions/{sid}")))
 
     def schedule(self, device_id: int) -> int:
         c = self.clinic
@@ -549,11 +576,12 @@ class Bench:
         return self.clinic.ws_url(sid)
 
     def poll_live(self) -> dict[str, Any]:
+        """The runner's live view of the current live session (kept while it is live)."""
         c = self.clinic
         r = self.check(c.http.get(f"/patients/{c.pid}/sessions/{self.live_sid}/live"))
         if r.get("live"):
-            self.live_status = r
-        return r
+            self.live[-1]["status"] = r
+        return dict(r)
 
 
 async def estop_once(bench: Bench, http: Http, not_before: float = 0.0) -> dict[str, Any]:
@@ -618,6 +646,9 @@ async def estop_once(bench: Bench, http: Http, not_before: float = 0.0) -> dict[
                 out["seen_ms"] = 1e3 * (got[0] - t0)
                 break
             k += 1
+        end_wait = time.monotonic() + 3.0  # the session ends: its estop event, the close
+        while viewer.ended is None and time.monotonic() < end_wait:
+            await viewer.message(len(viewer.messages), max(0.01, end_wait - time.monotonic()))
         stop_events = [p for p, e in viewer.events[events:] if e.get("kind") == "estop"]
         if stop_events:
             out["event_ms"] = 1e3 * (stop_events[0] - t0)
@@ -751,49 +782,51 @@ async def run_window(bench: Bench, viewer: LiveViewer, n: int, warm_up_s: float,
 
 
 def stored_fraction(bench: Bench, database_url: str) -> dict[str, Any]:
-    """Stop the live session; its stored samples up to the runner's last reported session
-    time over the samples it reported then (see the module doc)."""
+    """Stop the live session; the stored samples of every live session up to the session
+    time of the runner's last live view over the samples it reported then (module doc)."""
     import sqlalchemy as sa
 
     from app.db.models import TelemetryChunk
     from app.sessions.telemetry import decode_block
 
     c = bench.clinic
-    status = bench.poll_live()
-    if not status.get("live"):
-        status = bench.live_status  # ended early: the last live view the windows saw
-    live_state = status.get("state")
+    bench.poll_live()
     base = f"/patients/{c.pid}/sessions/{bench.live_sid}"
     c.http.post(f"{base}/stop", json={"note": "load bench"})
     for _ in range(300):
-        s = bench.check(c.http.get(base))
-        if s["state"] in ("completed", "aborted"):
+        if bench.session(bench.live_sid)["state"] in ("completed", "aborted"):
             break
         time.sleep(0.1)
+    out: dict[str, Any] = {"reported": 0, "stored": 0, "stored_total": 0, "chunks": 0,
+                           "write_failures": 0, "gaps": 0, "max_gap_s": 0.0, "ended": []}
     engine = sa.create_engine(database_url)
     try:
-        with engine.connect() as db:
-            rows = db.execute(
-                sa.select(TelemetryChunk.t_start_s, TelemetryChunk.payload)
-                .where(TelemetryChunk.session_id == bench.live_sid)
-                .order_by(TelemetryChunk.seq)
-            ).all()
+        for live in bench.live:
+            status = live["status"]
+            with engine.connect() as db:
+                rows = db.execute(
+                    sa.select(TelemetryChunk.t_start_s, TelemetryChunk.payload)
+                    .where(TelemetryChunk.session_id == live["sid"])
+                    .order_by(TelemetryChunk.seq)
+                ).all()
+            times = sorted(t for t0, payload in rows
+                           for t in decode_block(payload, t0).t_s.tolist())  # fmt: skip
+            reported, t_s = int(status.get("samples") or 0), float(status.get("t_s") or 0.0)
+            steps = [b - a for a, b in zip(times, times[1:], strict=False)]
+            s = bench.session(live["sid"])
+            out["reported"] += reported
+            out["stored"] += min(reported, sum(1 for t in times if t <= t_s + 1e-6))
+            out["stored_total"] += len(times)
+            out["chunks"] += len(rows)
+            out["write_failures"] += int(status.get("write_failures") or 0)
+            out["gaps"] += sum(1 for d in steps if d > 0.15)
+            out["max_gap_s"] = max(out["max_gap_s"], max(steps, default=0.0))
+            out["ended"].append(f"session {live['sid']} {s['state']}"
+                                + (f" ({s['abort_reason']})" if s.get("abort_reason") else ""))
     finally:
         engine.dispose()
-    times = sorted(t for t0, payload in rows for t in decode_block(payload, t0).t_s.tolist())
-    reported, t_s = int(status.get("samples") or 0), float(status.get("t_s") or 0.0)
-    stored = sum(1 for t in times if t <= t_s + 1e-6)
-    steps = [b - a for a, b in zip(times, times[1:], strict=False)]
-    gaps = sum(1 for d in steps if d > 0.15)
-    return {
-        "reported": reported, "stored": stored, "stored_total": len(times), "chunks": len(rows),
-        "chunks_written": status.get("chunks_written"),
-        "write_failures": status.get("write_failures"), "gaps": gaps,
-        "max_gap_s": max(steps, default=0.0),
-        "fraction": min(stored, reported) / reported if reported else math.nan,
-        "state_at_end": s["state"], "abort_reason": s.get("abort_reason"),
-        "live_state": live_state,
-    }  # fmt: skip
+    out["fraction"] = out["stored"] / out["reported"] if out["reported"] else math.nan
+    return out
 
 
 def httpx_comparison(port: int, token: str, n: int = 300) -> dict[str, float]:
@@ -838,12 +871,26 @@ def run_backend(name: str, database_url: str, folder: str, plan: dict[str, Any])
             bench.ended_sid = int(first["session"])
             viewer = await LiveViewer(bench.ws_url(bench.live_sid), bench.clinic.token).start()
             rows = []
+            dropped = 0
             try:
                 for rep in range(plan["repeats"]):
                     for n in CONCURRENCY:
+                        if viewer.ended:  # the live session ended: a new one for the rest
+                            dropped += viewer.dropped
+                            await viewer.close()
+                            await asyncio.to_thread(bench.start_live)
+                            viewer = await LiveViewer(bench.ws_url(bench.live_sid),
+                                                      bench.clinic.token).start()  # fmt: skip
+                            await asyncio.sleep(1.0)
                         r = await run_window(bench, viewer, n, plan["warm_up_s"],
                                              plan["window_s"], plan["estops"],
                                              seed=rep * 10 + n)  # fmt: skip
+                        r["live_note"] = None
+                        if viewer.ended:
+                            s = await asyncio.to_thread(bench.session, bench.live_sid)
+                            r["live_note"] = (f"live session {bench.live_sid} ended: "
+                                              f"{s['state']} ({s.get('abort_reason')}), "
+                                              f"stream {viewer.ended}")  # fmt: skip
                         rows.append(r)
                         stops = [round(e["seen_ms"]) if e["seen_ms"] else e["note"]
                                  for e in r["estops"]]  # fmt: skip
@@ -853,7 +900,8 @@ def run_backend(name: str, database_url: str, folder: str, plan: dict[str, Any])
                               f"{percentile(r['health_ms'], 99):.0f} ms, e-stops {stops}",
                               file=sys.stderr, flush=True)  # fmt: skip
             finally:
-                live_viewer = {"dropped": viewer.dropped, "ended": viewer.ended}
+                live_viewer = {"dropped": dropped + viewer.dropped, "ended": viewer.ended,
+                               "sessions": len(bench.live)}
                 await viewer.close()
             return {"rows": rows, "viewer": live_viewer}
 
@@ -1103,17 +1151,19 @@ def print_backend(b: dict[str, Any]) -> None:
                     + f"; status {e['status']}" + (f"; {e['note']}" if e["note"] else ""))
             else:
                 print(f"     e-stop not fired: {e['note']}")
+        if r.get("live_note"):
+            print(f"     {r['live_note']}")
         for ex in r["examples"]:
             print(f"     no answer: {ex}")
         if st.get("503"):
             print(f"     503 with Retry-After: {r['retry_after_503']} of {st['503']}")
     s = b["stored"]
-    print(f"  live session: {s['stored']} of {s['reported']} reported samples stored "
-          f"({s['stored_total']} in all, {s['chunks']} chunks, {s['gaps']} gaps > 0.15 s, "
-          f"longest {s['max_gap_s']:.2f} s, "
-          f"{s['write_failures']} write failures), ended {s['state_at_end']}"
-          + (f" ({s['abort_reason']})" if s["abort_reason"] else "")
-          + f"; viewer dropped {b['viewer']['dropped']}, stream {b['viewer']['ended'] or 'open'}")
+    print(f"  live sessions ({b['viewer']['sessions']}): {s['stored']} of {s['reported']} "
+          f"reported samples stored ({s['stored_total']} in all, {s['chunks']} chunks, "
+          f"{s['gaps']} gaps > 0.15 s, longest {s['max_gap_s']:.2f} s, "
+          f"{s['write_failures']} write failures); viewers dropped {b['viewer']['dropped']}")
+    for line in s["ended"]:
+        print(f"    {line}")
     if b["comparison"]:
         c = b["comparison"]
         print(f"  client CPU per request (GET /health, one at a time): this client "
@@ -1141,7 +1191,7 @@ def main() -> None:
                     help="one part only (the other keys are null)")  # fmt: skip
     ap.add_argument("--window", type=float, default=None, help="window length, s")
     args = ap.parse_args()
-    plan = {"repeats": 1 if args.quick else 2, "window_s": args.window or (4.0 if args.quick
+    plan = {"repeats": 1 if args.quick else 2, "window_s": args.window or (3.0 if args.quick
             else 15.0), "warm_up_s": 1.0 if args.quick else 2.0,
             "estops": 1 if args.quick else 3, "compare": not args.quick}  # fmt: skip
     backends: list[dict[str, Any]] = []
