@@ -62,8 +62,13 @@ class Settings(BaseSettings):
     )
     control_stall_s: float = Field(
         default=0.15, gt=0.0, le=0.2,
-        description="a session runner or the event loop without progress this long has the "
-        "board emergency-stopped (docs/safety.md 'Host stall guard'), s",
+        description="a session runner (or other motor path) without progress this long has "
+        "the board emergency-stopped (docs/safety.md 'Host stall guard'), s",
+    )  # fmt: skip
+    loop_stall_s: float = Field(
+        default=0.2, gt=0.0, le=0.22,
+        description="the event loop without progress this long has the boards it serves "
+        "emergency-stopped (docs/safety.md 'Host stall guard'), s",
     )  # fmt: skip
     shutdown_grace_s: float = Field(
         default=5.0, gt=0.0, description="longest wait for open requests at shutdown, s"

@@ -14,11 +14,12 @@ already loaded (settings, role checks) stay ``async``: no thread hop for them.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import AsyncIterator
 from typing import Annotated, TypeVar
 
 from argon2 import PasswordHasher
 from fastapi import Depends, Path, Request
+from fastapi.concurrency import run_in_threadpool
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy import bindparam, select
 from sqlalchemy.exc import IntegrityError
@@ -40,10 +41,21 @@ M = TypeVar("M")
 bearer = HTTPBearer(auto_error=False, description="token from POST /api/v1/auth/login")
 
 
-def get_db(request: Request) -> Iterator[Session]:
-    """One session per request (in a worker thread); the handler commits its unit of work."""
-    with request.app.state.session_factory() as session:
+async def get_db(request: Request) -> AsyncIterator[Session]:
+    """One session per request; the handler commits its unit of work.
+
+    Made on the loop: creating a session does no I/O (it connects at its first query, in a
+    worker thread). Closed on the loop too when it holds no connection (the handler
+    committed or never queried); one still in a transaction is closed in a worker thread,
+    since returning its connection rolls it back."""
+    session = request.app.state.session_factory()
+    try:
         yield session
+    finally:
+        if session.in_transaction():
+            await run_in_threadpool(session.close)
+        else:
+            session.close()
 
 
 async def get_settings(request: Request) -> Settings:

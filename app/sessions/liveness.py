@@ -12,9 +12,11 @@ a stall of what *controls* them or of what lets a person stop them:
   on every wake-up of its thread (at least every 50 ms, telemetry or not).
 
 A :class:`ControlGuard` is the probe the driver asks at every heartbeat check
-(``Device.guard``, 25 ms): a stamp older than ``stall_s`` is a stall, and the driver then
-withholds heartbeats and emergency-stops the board at once. Stall to PWM 0 is therefore at
-most ``stall_s`` + 25 ms + one control period, plus the link's latency; a process frozen as a
+(``Device.guard``, 25 ms): a runner stamp older than ``stall_s`` (0.15 s) or a loop stamp
+older than ``loop_stall_s`` (0.2 s: under load the loop's wake-ups wait longer for the
+interpreter lock) is a stall, and the driver then withholds heartbeats and emergency-stops
+the board at once. Stall to PWM 0 is therefore at most the threshold + 25 ms + one control
+period, plus the link's latency; a process frozen as a
 whole (the heartbeat thread too) is stopped by the board's watchdog 0.25 s after its last
 heartbeat (at most 50 ms before the freeze). ``docs/safety.md``, "Host stall guard".
 
@@ -32,7 +34,8 @@ log = logging.getLogger(__name__)
 
 LOOP_STAMP_S = 0.02  # the loop monitor's period
 LOOP_LAG_LOG_S = 0.05  # a wake-up later than this is logged as a blocked loop
-DEFAULT_STALL_S = 0.15  # no progress for this long is a stall
+DEFAULT_STALL_S = 0.15  # a motor path without progress for this long is stalled
+DEFAULT_LOOP_STALL_S = 0.2  # the event loop likewise (it lags more under load: GIL waits)
 
 
 class LoopMonitor:
@@ -92,11 +95,13 @@ class ControlGuard:
         loop: LoopMonitor | None,
         stall_s: float = DEFAULT_STALL_S,
         *,
+        loop_stall_s: float = DEFAULT_LOOP_STALL_S,
         own_progress: bool = True,
     ) -> None:
         self.what = what
         self.loop = loop
         self.stall_s = stall_s
+        self.loop_stall_s = loop_stall_s
         self.own_progress = own_progress
         self.stamp = time.monotonic()
 
@@ -108,6 +113,6 @@ class ControlGuard:
         now = time.monotonic()
         if self.own_progress and now - self.stamp > self.stall_s:
             return f"the {self.what} made no progress for {now - self.stamp:.2f} s"
-        if self.loop is not None and now - self.loop.stamp > self.stall_s:
+        if self.loop is not None and now - self.loop.stamp > self.loop_stall_s:
             return f"the service's event loop made no progress for {now - self.loop.stamp:.2f} s"
         return None

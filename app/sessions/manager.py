@@ -258,6 +258,7 @@ class SessionManager:
         progress and, once the loop monitor runs, the event loop's."""
         loop = self.loop_monitor if self.loop_monitor.running else None
         return ControlGuard(what, loop, self.settings.control_stall_s,
+                            loop_stall_s=self.settings.loop_stall_s,
                             own_progress=own_progress)  # fmt: skip
 
     def runner(self, session_id: int) -> SessionRunner | None:
@@ -486,7 +487,6 @@ class SessionManager:
             broadcaster.publish_event,
             summarize,
             self.chunk_writer,
-            on_terminal=broadcaster.close,
         )
         runner = SessionRunner(
             session_id, conn.device, channels, program, recorder, broadcaster,
@@ -511,7 +511,10 @@ class SessionManager:
         runner.start()
 
     def _ended(self, runner: SessionRunner) -> None:
+        """The runner's thread has ended (it showed the viewers the fingers at rest): write
+        what is queued, then end the viewers' streams and free the device."""
         runner.recorder.close()
+        runner.broadcaster.close()
         sid = runner.session_id
         with self._lock:
             self._runners.pop(sid, None)

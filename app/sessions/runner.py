@@ -57,6 +57,7 @@ log = logging.getLogger(__name__)
 
 MAX_STEP_S = 0.1  # a stalled runner slows the program instead of jumping its references
 WAKE_S = 0.05  # the runner's longest sleep without telemetry (guard stamp, requests, faults)
+SAFE_SHOW_S = 0.5  # after the end, how long viewers are shown frames until the fingers rest
 LINK_SILENCE_S = 3.0
 HOST_FAULTS = frozenset({FaultCode.NONE, FaultCode.LINK_LOST})
 
@@ -209,12 +210,30 @@ class SessionRunner:
                 self._finish(SessionState.ABORTED, f"service error: {err!r}", None,
                              priority=EventPriority.ALARM)  # fmt: skip
         finally:
+            self._show_safe_state()
             self.device.guard(None)
             for unsubscribe in self._unsubscribe:
                 unsubscribe()
             self.program.close()
             self.ended.set()
             self.on_end(self)
+
+    def _show_safe_state(self) -> None:
+        """After the end: publish (not store) telemetry until a frame shows every finger of
+        the session at PWM 0, at most :data:`SAFE_SHOW_S`, so every viewer sees the stop
+        (an e-stop ends the session before the board's next frame)."""
+        deadline = time.monotonic() + SAFE_SHOW_S
+        while time.monotonic() < deadline:
+            self.guard.progress()
+            try:
+                wall, sample = self._samples.get(timeout=WAKE_S)
+            except queue.Empty:
+                continue
+            if sample is None:
+                continue
+            self._record(wall, sample, store=False)
+            if all(sample.fingers[ch].raw.pwm == 0.0 for ch in self.channels.values()):
+                return
 
     def _tick(self, batch: list[tuple[float, HostSample]]) -> None:
         """One wake-up: record ``batch`` (maybe empty), serve requests and faults, and step
@@ -234,7 +253,9 @@ class SessionRunner:
         if batch and self.state is SessionState.RUNNING and len(obs) == len(self.fingers):
             self._apply(self.program.step(min(MAX_STEP_S, self._dt), obs))
 
-    def _record(self, wall: float, sample: HostSample) -> None:
+    def _record(self, wall: float, sample: HostSample, *, store: bool = True) -> None:
+        """Store ``sample`` in the chunk being filled (unless ``store`` is false) and publish
+        it to the viewers."""
         if self._t0 is None:
             self._t0 = sample.host_time_s
         t = sample.host_time_s - self._t0
@@ -246,7 +267,8 @@ class SessionRunner:
             raw, pose = fs.raw, fs.pose
             q1 = pose.q1 if pose is not None else None
             q2 = pose.q2 if pose is not None else None
-            self._last_obs[f] = Observation(raw.stroke_mm, raw.force_n, q1, q2)
+            if store:
+                self._last_obs[f] = Observation(raw.stroke_mm, raw.force_n, q1, q2)
             mcp = POSE_MISSING_RAD if q1 is None else q1
             pip = POSE_MISSING_RAD if q2 is None else q2
             rows.append((raw.stroke_mm, raw.q_B, raw.force_n, raw.pwm, raw.pwm_limit, mcp, pip,
@@ -262,10 +284,11 @@ class SessionRunner:
                 "mode": raw.mode.name,
                 "fault": raw.fault.name,
             }
-        self.samples += 1
-        self._buffer.add(t, rows)
-        if self._buffer.span_s >= self.flush_s - 1e-9:
-            self.recorder.chunk(*self._buffer.take())
+        if store:
+            self.samples += 1
+            self._buffer.add(t, rows)
+            if self._buffer.span_s >= self.flush_s - 1e-9:
+                self.recorder.chunk(*self._buffer.take())
         self.broadcaster.publish_telemetry(
             json.dumps(
                 {

@@ -8,7 +8,6 @@ directly (:meth:`Station.watch`) for the truth of what the board did and when.
 
 from __future__ import annotations
 
-import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -156,20 +155,28 @@ def open_station(database_url: str, **settings: Any) -> Iterator[Station]:
             db.commit()
         tokens = {k: login(srv.base, f"{k}@station.test", PASSWORD)
                   for k in ("admin", "therapist", "patient")}  # fmt: skip
-        with srv.client(tokens["therapist"]) as c:
-            p = c.post("/api/v1/patients", json={
-                "identifier": f"ST-{threading.get_ident()}-{time.monotonic_ns()}",
-                "affected_hand": "right"})  # fmt: skip
-            assert p.status_code == 201, p.text
-            pid = p.json()["id"]
-            r = c.put(f"/api/v1/patients/{pid}/limits/index", json=LIMITS)
-            assert r.status_code == 200, r.text
-            r = c.post(f"/api/v1/patients/{pid}/finger-measurements",
-                       json={"finger": "index", "proximal_mm": 50.0, "middle_mm": 30.0})
-            assert r.status_code == 201, r.text  # fmt: skip
-        with srv.client(tokens["admin"]) as c:
-            users = c.get("/api/v1/users", params={"limit": 200}).json()["items"]
-            patient_user = next(u for u in users if u["email"] == "patient@station.test")
-            r = c.put(f"/api/v1/patients/{pid}/account", json={"user_id": patient_user["id"]})
-            assert r.status_code == 200, r.text
+        pid = _station_patient(srv, tokens)
         yield Station(srv, tokens, pid)
+
+
+def _station_patient(srv: ServerThread, tokens: dict[str, str]) -> int:
+    """The station's patient (made once per database): index limits and lengths, linked to
+    the patient account."""
+    with srv.client(tokens["therapist"]) as c:
+        found = c.get("/api/v1/patients", params={"q": "STATION-1"}).json()["items"]
+        if found:
+            return int(found[0]["id"])
+        p = c.post("/api/v1/patients", json={"identifier": "STATION-1", "affected_hand": "right"})
+        assert p.status_code == 201, p.text
+        pid = int(p.json()["id"])
+        r = c.put(f"/api/v1/patients/{pid}/limits/index", json=LIMITS)
+        assert r.status_code == 200, r.text
+        r = c.post(f"/api/v1/patients/{pid}/finger-measurements",
+                   json={"finger": "index", "proximal_mm": 50.0, "middle_mm": 30.0})
+        assert r.status_code == 201, r.text  # fmt: skip
+    with srv.client(tokens["admin"]) as c:
+        users = c.get("/api/v1/users", params={"limit": 200}).json()["items"]
+        patient_user = next(u for u in users if u["email"] == "patient@station.test")
+        r = c.put(f"/api/v1/patients/{pid}/account", json={"user_id": patient_user["id"]})
+        assert r.status_code == 200, r.text
+    return pid

@@ -54,7 +54,7 @@ def test_a_stalled_event_loop_has_the_board_stopped_within_300_ms(station: Stati
         time.sleep(0.001)
     took = watch.first_safe_after(started[0])
     assert took <= STALL_TO_SAFE_MAX_S, f"PWM 0 {took * 1e3:.0f} ms after the loop stalled"
-    assert took >= station.app.state.settings.control_stall_s - 0.01  # not before the stall
+    assert took >= station.app.state.settings.loop_stall_s - 0.01  # not before the stall
     s = station.wait_end(sid)
     assert s["state"] == "aborted"
     assert "event loop made no progress" in s["abort_reason"], s["abort_reason"]
