@@ -23,8 +23,10 @@ exempts it) or for a request's database connection:
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import time
+from collections.abc import Callable
 from concurrent.futures import Future
 from typing import Any
 
@@ -46,7 +48,7 @@ from device.interface import DeviceError
 log = logging.getLogger(__name__)
 
 ACK_WAIT_S = 1.0  # the device's acknowledgement
-RECORD_WAIT_S = 1.0  # the answer waits this long for the audit entry; then it goes on alone
+RECORD_WAIT_S = 1.0  # the answer waits this long for the audit entry's first attempt
 RECORD_RETRY_S = 60.0  # how long an audit entry is retried while the database is unavailable
 RECORD_RETRY_PAUSE_S = 0.5
 
@@ -114,8 +116,10 @@ async def await_ack(answer: Future[None], timeout_s: float = ACK_WAIT_S) -> tupl
 def _write_record(
     app: FastAPI, principal: Principal, client: str | None, resource_type: str,
     resource_id: int, patient_id: int | None, detail: dict[str, Any],
+    first: Callable[[], None],
 ) -> None:  # fmt: skip
-    """The e-stop's audit entry, retried while the database is unavailable."""
+    """The e-stop's audit entry, retried while the database is unavailable; ``first()`` is
+    called once the first attempt has ended (stored or not)."""
     deadline = time.monotonic() + RECORD_RETRY_S
     while True:
         try:
@@ -125,12 +129,16 @@ def _write_record(
                 audit.record(db, caller, AuditAction.UPDATE, resource_type, resource_id,
                              patient_id, detail=detail, client=client)  # fmt: skip
                 db.commit()
+            first()
             return
         except SQLAlchemyError as err:
+            first()
             if not is_transient(err) or time.monotonic() > deadline:
                 log.error("e-stop of %s %s by user %s not recorded in the audit log: %s",
                           resource_type, resource_id, principal.user_id, err)  # fmt: skip
                 return
+            log.warning("e-stop of %s %s: audit entry not written yet (%s); retrying",
+                        resource_type, resource_id, err)  # fmt: skip
             time.sleep(RECORD_RETRY_PAUSE_S)
 
 
@@ -138,15 +146,19 @@ async def record_estop(
     app: FastAPI, principal: Principal, client: str | None, resource_type: str,
     resource_id: int, patient_id: int | None, detail: dict[str, Any],
 ) -> None:  # fmt: skip
-    """Write the audit entry after the stop (module doc, step 4)."""
+    """Write the audit entry after the stop (module doc, step 4): the answer waits for the
+    first attempt (at most :data:`RECORD_WAIT_S`); retries go on in the background."""
+    loop = asyncio.get_running_loop()
+    tried: asyncio.Future[None] = loop.create_future()
+
+    def first() -> None:
+        loop.call_soon_threadsafe(lambda: tried.done() or tried.set_result(None))
+
     task = asyncio.create_task(asyncio.to_thread(
         _write_record, app, principal, client, resource_type, resource_id, patient_id,
-        {"action": "estop", **detail},
+        {"action": "estop", **detail}, first,
     ))  # fmt: skip
     _background.add(task)
     task.add_done_callback(_background.discard)
-    try:
-        await asyncio.wait_for(asyncio.shield(task), RECORD_WAIT_S)
-    except TimeoutError:
-        log.warning("e-stop of %s %s: audit entry still being written", resource_type,
-                    resource_id)  # fmt: skip
+    with contextlib.suppress(TimeoutError):
+        await asyncio.wait_for(tried, RECORD_WAIT_S)
