@@ -51,6 +51,9 @@ def run(args: argparse.Namespace) -> int:
         port=settings.port,
         log_level=args.log_level,
         ws_per_message_deflate=False,
+        # SIGTERM: open requests get this long, then the lifespan's shutdown aborts the live
+        # sessions (fingers IDLE) and the process ends; before, a stuck request held it up.
+        timeout_graceful_shutdown=settings.shutdown_grace_s,
     )
     return 0
 
