@@ -9,10 +9,12 @@ real time; viewers are WebSocket clients; every change goes through the API.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import itertools
 import json
 import logging
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -22,7 +24,7 @@ from typing import Any
 import httpx
 import pytest
 from fastapi import FastAPI
-from sqlalchemy import update
+from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
 from app.auth.revocation import (
@@ -37,10 +39,13 @@ from app.auth.stream_guard import (
     RECHECK_S,
     TOKEN_EXPIRED,
     TOKEN_REVOKED,
+    StreamGuard,
 )
-from app.db.base import utcnow
+from app.auth.tokens import issue_token
+from app.db.base import Base, utcnow
 from app.db.enums import Role, SessionState
 from app.db.models import AuthToken, Patient, PatientFingerLimits, PatientTherapist, User
+from app.db.session import make_engine, make_session_factory
 from app.main import create_app
 from app.sessions.devices import warm_emulator
 from tests.app.conftest import PASSWORD, settings_for
@@ -97,8 +102,12 @@ def _service(database_url: str, **settings: object) -> Iterator[Service]:
     # The emulator's compiled code is loaded first: loading it holds the interpreter lock
     # for a few hundred ms, which the host stall guard would take for a stalled service
     # and emergency-stop the first session.
+    # The host stall guard at its longest allowed threshold: these tests share the machine
+    # with other test runs, and they test access, not the guard (test_stall_guard.py does).
     warm_emulator()
-    app = create_app(settings_for(database_url, warm_emulator=False, **settings))
+    app = create_app(
+        settings_for(database_url, warm_emulator=False, control_stall_s=0.2, **settings)
+    )
     with ServerThread(app) as srv:
         with app.state.session_factory() as db:
             p = db.query(Patient).filter(Patient.identifier == "REV-1").first()
@@ -306,3 +315,47 @@ def test_a_failing_listener_is_logged_and_the_others_still_hear(caplog):
     registry.remove_listener(broken)
     registry.announce(UserDeactivated(4))
     assert heard == events
+
+
+def test_the_announcer_never_waits_for_a_busy_event_loop(tmp_path):
+    """The guard's listener only schedules the end on the stream's loop: an announcement
+    made while the loop is blocked returns at once; the stream ends when the loop runs."""
+    engine = make_engine(f"sqlite:///{tmp_path / 'guard.db'}")
+    Base.metadata.create_all(engine)
+    factory = make_session_factory(engine)
+    with factory() as db:
+        user = User(email="a@guard.test", full_name="a", role=Role.ADMIN, password_hash="-")
+        patient = Patient(identifier="G-1", affected_hand="right")
+        db.add_all([user, patient])
+        db.flush()
+        _, expires_at = issue_token(db, user, 3600.0)
+        db.commit()
+        token_id = db.scalars(select(AuthToken.id)).one()
+        user_id, patient_id = user.id, patient.id
+    registry = RevocationRegistry()
+    guard = StreamGuard(registry, factory)
+    announce_s: list[float] = []
+
+    def announce() -> None:
+        t0 = time.monotonic()
+        registry.announce(TokensRevoked(frozenset({token_id})))
+        announce_s.append(time.monotonic() - t0)
+
+    async def main() -> str:
+        watch = guard.open(token_id, user_id, patient_id, expires_at)
+        await asyncio.sleep(0.3)  # the first database check found the token valid
+        assert not watch.ended.done() and guard.open_count() == 1
+        t = threading.Thread(target=announce)
+        t.start()
+        t.join(2.0)  # the loop is blocked meanwhile
+        assert announce_s and announce_s[0] < 0.05, announce_s
+        assert not watch.ended.done()  # ends on the loop, not on the announcing thread
+        reason = await asyncio.wait_for(watch.ended, BOUND_S)
+        guard.close(watch)
+        return reason
+
+    try:
+        assert asyncio.run(main()) == TOKEN_REVOKED
+        assert guard.open_count() == 0
+    finally:
+        engine.dispose()

@@ -49,6 +49,10 @@ export class LiveSession {
 
   onLink(status) {
     this.linkStatus.textContent = `stream ${status}`;
+    if (this.stream.revoked) {
+      this.linkStatus.className = "error";
+      this.linkStatus.setAttribute("role", "alert");
+    }
   }
 
   start(views) {

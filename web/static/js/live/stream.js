@@ -1,5 +1,6 @@
 // The WebSocket client of a live session: token first, then hello/telemetry/event/dropped
-// messages handed to `onMessage`; reconnects with back-off while the session may be live.
+// messages handed to `onMessage`; reconnects with back-off while the session may be live,
+// never after the server ended the viewer's access (`access_revoked`, then close 1008).
 import { API, auth } from "../api.js";
 
 export class SessionStream {
@@ -10,6 +11,7 @@ export class SessionStream {
     this.ws = null;
     this.closed = false;
     this.ended = false;
+    this.revoked = null; // why the server ended this viewer's access, if it did
     this.retryMs = 500;
     this.timer = null;
   }
@@ -27,11 +29,16 @@ export class SessionStream {
       const msg = JSON.parse(ev.data);
       if (msg.type === "hello" && isTerminal(msg.session.state)) this.ended = true;
       if (msg.type === "event" && isTerminal(msg.state)) this.ended = true;
+      if (msg.type === "access_revoked") this.revoked = msg.detail;
       this.onMessage(msg);
     };
     ws.onclose = (ev) => {
       this.ws = null;
       if (this.closed) return;
+      if (this.revoked) {
+        this.onStatus(`closed: access ended: ${this.revoked}`);
+        return;
+      }
       if (this.ended || ev.code === 1000 || ev.code === 1008) {
         this.onStatus(ev.code === 1008 ? `closed: ${ev.reason}` : "ended");
         return;
