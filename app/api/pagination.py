@@ -10,7 +10,10 @@ from pydantic import BaseModel, Field
 from sqlalchemy import Integer, Select, bindparam, func, select
 from sqlalchemy.orm import Session
 
+from app.schemas.common import DB_ID_MAX
+
 MAX_LIMIT = 200
+MAX_OFFSET = DB_ID_MAX  # bound as a 32-bit integer on PostgreSQL
 T = TypeVar("T")
 
 
@@ -18,12 +21,12 @@ class PageParams(BaseModel):
     """Which slice of a list to return."""
 
     limit: int = Field(50, ge=1, le=MAX_LIMIT)
-    offset: int = Field(0, ge=0)
+    offset: int = Field(0, ge=0, le=MAX_OFFSET)
 
 
 async def page_params(
     limit: Annotated[int, Query(ge=1, le=MAX_LIMIT, description="items per page")] = 50,
-    offset: Annotated[int, Query(ge=0, description="items to skip")] = 0,
+    offset: Annotated[int, Query(ge=0, le=MAX_OFFSET, description="items to skip")] = 0,
 ) -> PageParams:
     return PageParams(limit=limit, offset=offset)
 

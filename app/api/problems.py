@@ -207,6 +207,7 @@ _PROBLEM_TEXT = {
     403: "Not allowed for this role",
     404: "Not found or not visible to the caller",
     409: "Conflicts with the current state",
+    413: "Request body larger than the service accepts (max_body_bytes)",
     422: "Invalid fields (listed in errors)",
     503: "Database unavailable or overloaded; retry after Retry-After seconds",
 }

@@ -19,15 +19,16 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from app.db.enums import Finger, ProtocolKind, Strategy, Trajectory
+from app.schemas.common import DbId, Integer, Number
 
 STROKE_MAX_MM = 50.0  # tab:properties_actuator
 SPEED_MAX_MM_S = 32.0  # tab:properties_actuator
 FORCE_MAX_N = 18.0  # load-cell range, sec:sensors
 JOINT_STIFFNESS_MAX_NMM_PER_RAD = 2000.0  # assumption (docs/service-design.md)
 
-Stroke = Annotated[float, Field(ge=0.0, le=STROKE_MAX_MM, description="actuator stroke, mm")]
-Speed = Annotated[float, Field(gt=0.0, le=SPEED_MAX_MM_S, description="stroke speed, mm/s")]
-Hold = Annotated[float, Field(ge=0.0, le=120.0, description="hold time at a target, s")]
+Stroke = Annotated[Number, Field(ge=0.0, le=STROKE_MAX_MM, description="actuator stroke, mm")]
+Speed = Annotated[Number, Field(gt=0.0, le=SPEED_MAX_MM_S, description="stroke speed, mm/s")]
+Hold = Annotated[Number, Field(ge=0.0, le=120.0, description="hold time at a target, s")]
 
 
 class _Doc(BaseModel):
@@ -50,7 +51,7 @@ class SinusoidFinger(_Doc):
     trajectory: Literal[Trajectory.SINUSOID] = Trajectory.SINUSOID
     from_stroke_mm: Stroke
     to_stroke_mm: Stroke
-    period_s: float = Field(gt=0.0, le=120.0, description="one full cycle, s")
+    period_s: Number = Field(gt=0.0, le=120.0, description="one full cycle, s")
 
     @model_validator(mode="after")
     def _peak_speed(self) -> SinusoidFinger:
@@ -83,9 +84,9 @@ class GraspFinger(_Doc):
     """
 
     trajectory: Literal[Trajectory.GRASP] = Trajectory.GRASP
-    object_diameter_mm: float = Field(gt=0.0, le=150.0)
+    object_diameter_mm: Number = Field(gt=0.0, le=150.0)
     max_stroke_mm: Stroke
-    grip_force_n: float = Field(gt=0.0, le=FORCE_MAX_N)
+    grip_force_n: Number = Field(gt=0.0, le=FORCE_MAX_N)
     speed_mm_s: Speed
     hold_s: Hold = 2.0
 
@@ -96,9 +97,9 @@ PassiveFinger = Annotated[
 
 
 class _Repeated(_Doc):
-    repetitions: int = Field(ge=1, le=500, description="repetitions per set")
-    sets: int = Field(1, ge=1, le=20)
-    rest_between_sets_s: float = Field(30.0, ge=0.0, le=900.0)
+    repetitions: Integer = Field(ge=1, le=500, description="repetitions per set")
+    sets: Integer = Field(1, ge=1, le=20)
+    rest_between_sets_s: Number = Field(30.0, ge=0.0, le=900.0)
 
 
 class PassiveProtocol(_Repeated):
@@ -112,11 +113,11 @@ class EmgMirroredProtocol(_Doc):
     """The fingers follow the patient's EMG (mapped by ``device.emg`` with ``gain``)."""
 
     kind: Literal[ProtocolKind.EMG_MIRRORED] = ProtocolKind.EMG_MIRRORED
-    emg_calibration_id: int = Field(ge=1)
-    gain: float = Field(gt=0.0, le=5.0)
+    emg_calibration_id: DbId
+    gain: Number = Field(gt=0.0, le=5.0)
     fingers: list[Finger] = Field(min_length=1, max_length=4)
     max_stroke_mm: Stroke | None = Field(None, description="cap below the patient's limit")
-    duration_s: float = Field(gt=0.0, le=3600.0)
+    duration_s: Number = Field(gt=0.0, le=3600.0)
 
     @model_validator(mode="after")
     def _distinct(self) -> EmgMirroredProtocol:
@@ -128,7 +129,7 @@ class EmgMirroredProtocol(_Doc):
 class BackdriveFinger(_Doc):
     """Force control: 0 = transparent (backdriveable), 1 = the device doubles the effort."""
 
-    assistance: float = Field(ge=0.0, le=1.0)
+    assistance: Number = Field(ge=0.0, le=1.0)
     target_stroke_mm: Stroke | None = Field(None, description="stroke the patient aims for")
 
 
@@ -143,10 +144,10 @@ class HapticFinger(_Doc):
     """A virtual object on the joints: contact angles and stiffness per joint."""
 
     strategy: Strategy = Strategy.PROXY_TORQUE
-    contact_mcp_deg: float = Field(description="MCP angle where contact begins, deg")
-    contact_pip_deg: float = Field(description="PIP angle where contact begins, deg")
-    stiffness_mcp_nmm_per_rad: float = Field(gt=0.0, le=JOINT_STIFFNESS_MAX_NMM_PER_RAD)
-    stiffness_pip_nmm_per_rad: float = Field(gt=0.0, le=JOINT_STIFFNESS_MAX_NMM_PER_RAD)
+    contact_mcp_deg: Number = Field(description="MCP angle where contact begins, deg")
+    contact_pip_deg: Number = Field(description="PIP angle where contact begins, deg")
+    stiffness_mcp_nmm_per_rad: Number = Field(gt=0.0, le=JOINT_STIFFNESS_MAX_NMM_PER_RAD)
+    stiffness_pip_nmm_per_rad: Number = Field(gt=0.0, le=JOINT_STIFFNESS_MAX_NMM_PER_RAD)
 
 
 class HapticProtocol(_Repeated):

@@ -7,20 +7,20 @@ from typing import Any
 from pydantic import BaseModel, Field
 
 from app.db.enums import Finger
-from app.schemas.common import In
+from app.schemas.common import DbId, In, Number
 from app.schemas.patients import CalibrationOut, LimitsOut
 
 
 class CalibrationRunCreate(In):
     finger: Finger
-    device_id: int
-    measurement_id: int = Field(
+    device_id: DbId
+    measurement_id: DbId = Field(
         description="manual measurement: compared with the estimate; its middle phalanx is used"
     )
-    calibration_stroke_mm: float | None = Field(
+    calibration_stroke_mm: Number | None = Field(
         None, ge=0.0, le=50.0, description="stroke used; default: the finger geometry's"
     )
-    c2_stop_mm: float | None = Field(
+    c2_stop_mm: Number | None = Field(
         None, gt=0.0, le=100.0, description="slider-2 pin used; default: chosen from the geometry"
     )
 
@@ -59,7 +59,7 @@ class CalibrationRunOut(BaseModel):
 
 
 class CalibrationCapture(In):
-    hold_s: float = Field(1.0, ge=0.2, le=10.0, description="hold window read, s")
+    hold_s: Number = Field(1.0, ge=0.2, le=10.0, description="hold window read, s")
     apply_limits: bool = Field(
         True, description="replace the finger's safe limits by the ones derived from the fit"
     )

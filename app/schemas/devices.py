@@ -8,7 +8,7 @@ from typing import Annotated
 from pydantic import Field, field_validator
 
 from app.db.enums import Finger
-from app.schemas.common import In, Out, Text
+from app.schemas.common import In, Integer, Out, Text
 
 Serial = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9._-]+$")]
 ConnectionUrl = Annotated[
@@ -19,7 +19,7 @@ ConnectionUrl = Annotated[
         description="serial port (/dev/ttyUSB0), socket://host:port, or emulator://",
     ),
 ]
-Baudrate = Annotated[int, Field(ge=1200, le=4_000_000)]
+Baudrate = Annotated[Integer, Field(ge=1200, le=4_000_000)]
 
 
 def _distinct_fingers(v: list[Finger] | None) -> list[Finger] | None:

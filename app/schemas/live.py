@@ -7,11 +7,11 @@ from typing import Annotated
 from pydantic import BaseModel, Field
 
 from app.db.enums import SessionState
-from app.schemas.common import In
+from app.schemas.common import DbId, In
 
 
 class SessionStart(In):
-    device_id: int | None = Field(None, description="device to run on (default: the session's)")
+    device_id: DbId | None = Field(None, description="device to run on (default: the session's)")
 
 
 class SessionStop(In):

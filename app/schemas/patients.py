@@ -10,7 +10,7 @@ from pydantic import Field, model_validator
 
 from app.db.enums import CalibrationStatus, Finger, Hand, LimitsSource
 from app.db.models import FingerCalibration, Patient, PatientFingerLimits
-from app.schemas.common import In, Out, Text, UtcDatetime
+from app.schemas.common import DbId, In, Integer, Number, Out, Text, UtcDatetime
 from device.contract import FingerLimits
 
 Identifier = Annotated[
@@ -22,7 +22,7 @@ Identifier = Annotated[
         description="the clinic's pseudonymous patient code",
     ),
 ]
-Length = Annotated[float, Field(gt=0.0, le=150.0, description="mm")]
+Length = Annotated[Number, Field(gt=0.0, le=150.0, description="mm")]
 
 
 class PatientCreate(In):
@@ -63,7 +63,7 @@ class PatientOut(Out):
 
 
 class AccountLink(In):
-    user_id: int | None = Field(description="a patient-role user, or null to unlink")
+    user_id: DbId | None = Field(description="a patient-role user, or null to unlink")
 
 
 class MeasurementCreate(In):
@@ -92,10 +92,10 @@ class MeasurementOut(Out):
 class RawSamples(In):
     """Readings at the calibration condition, one entry per telemetry sample."""
 
-    stroke_mm: list[Annotated[float, Field(ge=-5.0, le=55.0)]] = Field(
+    stroke_mm: list[Annotated[Number, Field(ge=-5.0, le=55.0)]] = Field(
         min_length=1, max_length=2000
     )
-    q_B_deg: list[Annotated[float, Field(ge=-360.0, le=360.0)]] = Field(
+    q_B_deg: list[Annotated[Number, Field(ge=-360.0, le=360.0)]] = Field(
         min_length=1, max_length=2000
     )
 
@@ -110,10 +110,10 @@ class CalibrationCreate(In):
     """A calibration to evaluate: the service solves the length and accepts or rejects."""
 
     finger: Finger
-    device_id: int | None = None
-    measurement_id: int | None = Field(None, description="manual measurement to compare with")
-    calibration_stroke_mm: float = Field(ge=0.0, le=50.0, description="commanded stroke, mm")
-    c2_stop_mm: float | None = Field(
+    device_id: DbId | None = None
+    measurement_id: DbId | None = Field(None, description="manual measurement to compare with")
+    calibration_stroke_mm: Number = Field(ge=0.0, le=50.0, description="commanded stroke, mm")
+    c2_stop_mm: Number | None = Field(
         None, gt=0.0, le=100.0, description="slider-2 stop; default: the finger geometry's"
     )
     samples: RawSamples
@@ -167,14 +167,14 @@ ENVELOPE = FingerLimits()  # the device's own limits bound every patient's (tab:
 class LimitsIn(In):
     """Safe limits of one finger; must lie inside the device envelope."""
 
-    stroke_min_mm: float = Field(ge=ENVELOPE.stroke_min_mm, le=ENVELOPE.stroke_max_mm)
-    stroke_max_mm: float = Field(ge=ENVELOPE.stroke_min_mm, le=ENVELOPE.stroke_max_mm)
-    mcp_min_deg: float = Field(ge=math.degrees(ENVELOPE.q1_min), le=math.degrees(ENVELOPE.q1_max))
-    mcp_max_deg: float = Field(ge=math.degrees(ENVELOPE.q1_min), le=math.degrees(ENVELOPE.q1_max))
-    pip_min_deg: float = Field(ge=math.degrees(ENVELOPE.q2_min), le=math.degrees(ENVELOPE.q2_max))
-    pip_max_deg: float = Field(ge=math.degrees(ENVELOPE.q2_min), le=math.degrees(ENVELOPE.q2_max))
-    force_max_n: float = Field(gt=0.0, le=ENVELOPE.force_max_n)
-    calibration_id: int | None = Field(None, description="accepted calibration they derive from")
+    stroke_min_mm: Number = Field(ge=ENVELOPE.stroke_min_mm, le=ENVELOPE.stroke_max_mm)
+    stroke_max_mm: Number = Field(ge=ENVELOPE.stroke_min_mm, le=ENVELOPE.stroke_max_mm)
+    mcp_min_deg: Number = Field(ge=math.degrees(ENVELOPE.q1_min), le=math.degrees(ENVELOPE.q1_max))
+    mcp_max_deg: Number = Field(ge=math.degrees(ENVELOPE.q1_min), le=math.degrees(ENVELOPE.q1_max))
+    pip_min_deg: Number = Field(ge=math.degrees(ENVELOPE.q2_min), le=math.degrees(ENVELOPE.q2_max))
+    pip_max_deg: Number = Field(ge=math.degrees(ENVELOPE.q2_min), le=math.degrees(ENVELOPE.q2_max))
+    force_max_n: Number = Field(gt=0.0, le=ENVELOPE.force_max_n)
+    calibration_id: DbId | None = Field(None, description="accepted calibration they derive from")
 
     @model_validator(mode="after")
     def _ordered(self) -> LimitsIn:
@@ -222,9 +222,9 @@ class LimitsOut(Out):
 
 
 class EmgCalibrationCreate(In):
-    channel_count: int = Field(ge=1, le=16)
+    channel_count: Integer = Field(ge=1, le=16)
     data: dict[str, Any] = Field(description="calibration document of device.emg")
-    quality_score: float = Field(ge=0.0, le=1.0)
+    quality_score: Number = Field(ge=0.0, le=1.0)
     notes: Text = ""
 
 

@@ -9,7 +9,7 @@ from pydantic import Field, TypeAdapter
 from app.api.problems import FieldError
 from app.db.enums import PrescriptionStatus, ProtocolKind
 from app.protocols.params import Protocol, ProtocolDoc
-from app.schemas.common import In, Name, Out, Text
+from app.schemas.common import DbId, In, Name, Out, Text
 
 protocol_adapter: TypeAdapter[ProtocolDoc] = TypeAdapter(Protocol)
 
@@ -41,7 +41,7 @@ class PrescriptionCreate(In):
     """A prescription; ``protocol`` may be omitted to copy the template's."""
 
     name: Name
-    template_id: int | None = None
+    template_id: DbId | None = None
     protocol: Protocol | None = None
     notes: Text = ""
 

@@ -9,12 +9,12 @@ from pydantic import Field
 
 from app.db.enums import EventKind, EventPriority, Finger, SessionState
 from app.protocols.params import Protocol
-from app.schemas.common import In, Out, UtcDatetime
+from app.schemas.common import DbId, In, Out, UtcDatetime
 
 
 class SessionCreate(In):
-    prescription_id: int
-    device_id: int | None = Field(None, description="device to run on; may be chosen later")
+    prescription_id: DbId
+    device_id: DbId | None = Field(None, description="device to run on; may be chosen later")
     scheduled_for: UtcDatetime | None = None
 
 

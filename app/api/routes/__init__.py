@@ -1,8 +1,9 @@
 """One router per resource; :data:`api_router` mounts them all under ``/api/v1``."""
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Depends
 
 from app.api.problems import problem_responses
+from app.api.request_check import check_request
 from app.api.routes import (
     audit,
     auth,
@@ -25,11 +26,12 @@ from app.api.routes import (
     users,
 )
 
-PROTECTED = problem_responses(401, 403, 404, 409, 422, 503)
+PROTECTED = problem_responses(401, 403, 404, 409, 413, 422, 503)
 
-api_router = APIRouter(prefix="/api/v1")
+# Every route first refuses NUL, invalid Unicode and NaN / Infinity (app/api/request_check.py).
+api_router = APIRouter(prefix="/api/v1", dependencies=[Depends(check_request)])
 api_router.include_router(health.router)
-api_router.include_router(auth.router, responses=problem_responses(401, 422, 503))
+api_router.include_router(auth.router, responses=problem_responses(401, 413, 422, 503))
 for module in (
     users,
     devices,

@@ -15,6 +15,7 @@ from app.auth.audit import concerning_patient
 from app.db.enums import AuditAction
 from app.db.models import AuditEvent
 from app.schemas.audit import AuditEventOut
+from app.schemas.common import DB_ID_MAX
 
 router = APIRouter(prefix="/audit-events", tags=["audit"])
 
@@ -24,8 +25,8 @@ def list_audit_events(
     caller: AdminCaller,
     db: Db,
     page: Paging,
-    patient_id: Annotated[int | None, Query(ge=1)] = None,
-    actor_user_id: Annotated[int | None, Query(ge=1)] = None,
+    patient_id: Annotated[int | None, Query(ge=1, le=DB_ID_MAX)] = None,
+    actor_user_id: Annotated[int | None, Query(ge=1, le=DB_ID_MAX)] = None,
     action: Annotated[AuditAction | None, Query()] = None,
 ) -> Page[AuditEventOut]:
     """Audit entries, newest first, optionally filtered; ``patient_id`` selects every entry

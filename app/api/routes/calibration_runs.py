@@ -37,13 +37,14 @@ from app.schemas.calibration_runs import (
     CalibrationRunOut,
     LiveReadingsOut,
 )
+from app.schemas.common import DB_ID_MAX
 from app.schemas.patients import CalibrationOut, LimitsOut
 from app.sessions.devices import DeviceBusyError, DeviceUnavailableError, DeviceUrlError
 from device.contract import FingerLimits
 from device.geometry import load_finger
 
 router = APIRouter(prefix="/patients/{patient_id}/calibration-runs", tags=["calibrations"])
-RunId = Annotated[int, Path(ge=1)]
+RunId = Annotated[int, Path(ge=1, le=DB_ID_MAX)]
 INSTRUCTIONS = (
     "The finger is held at the calibration stroke. Insert slider 2's pin at {c2:g} mm, guide "
     "the finger along its free motion until the slider rests on the pin, ask the patient to "

@@ -15,11 +15,12 @@ from app.auth import audit
 from app.calibration.evaluate import evaluate_calibration
 from app.db.enums import AuditAction, CalibrationStatus
 from app.db.models import Device, FingerCalibration, FingerMeasurement
+from app.schemas.common import DB_ID_MAX
 from app.schemas.patients import CalibrationCreate, CalibrationOut
 from device.geometry import FingerGeometry, load_finger
 
 router = APIRouter(prefix="/patients/{patient_id}/calibrations", tags=["calibrations"])
-CalibrationId = Annotated[int, Path(ge=1)]
+CalibrationId = Annotated[int, Path(ge=1, le=DB_ID_MAX)]
 
 
 def _geometry(finger: str) -> FingerGeometry | None:

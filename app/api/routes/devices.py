@@ -13,10 +13,11 @@ from app.api.pagination import Page, Paging
 from app.auth import audit
 from app.db.enums import AuditAction
 from app.db.models import Device
+from app.schemas.common import DB_ID_MAX
 from app.schemas.devices import DeviceCreate, DeviceOut, DeviceUpdate
 
 router = APIRouter(prefix="/devices", tags=["devices"])
-DeviceId = Annotated[int, Path(ge=1)]
+DeviceId = Annotated[int, Path(ge=1, le=DB_ID_MAX)]
 
 
 @router.get("", response_model=Page[DeviceOut])

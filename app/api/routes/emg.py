@@ -12,10 +12,11 @@ from app.api.pagination import Page, Paging, fetch_page
 from app.auth import audit
 from app.db.enums import AuditAction
 from app.db.models import EmgCalibration
+from app.schemas.common import DB_ID_MAX
 from app.schemas.patients import EmgCalibrationCreate, EmgCalibrationOut
 
 router = APIRouter(prefix="/patients/{patient_id}/emg-calibrations", tags=["emg"])
-EmgId = Annotated[int, Path(ge=1)]
+EmgId = Annotated[int, Path(ge=1, le=DB_ID_MAX)]
 
 
 @router.get("", response_model=Page[EmgCalibrationOut])

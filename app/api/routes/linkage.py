@@ -137,6 +137,13 @@ def _bad_query(name: str, message: str, code: str) -> ProblemError:
     return invalid([field_error(("query", name), message, code)])
 
 
+def _no_pose(given: dict[str, float | None], what: str, exc: Exception) -> ProblemError:
+    """422 for a pose the mechanism cannot take with the query's values: names the first
+    parameter the caller set (they made the linkage unsolvable), else ``pose``."""
+    name = next((k for k, v in given.items() if v is not None), "pose")
+    return _bad_query(name, f"the linkage admits no pose at {what}: {exc}", "pose")
+
+
 class PoseSource(StrEnum):
     """What the pose is computed from."""
 
@@ -177,14 +184,22 @@ def linkage_points(
     proximal length). Phalanx lengths default to the finger geometry's.
     """
     geom = _geometry(finger, proximal_mm, middle_mm)
+    given = {"proximal_mm": proximal_mm, "middle_mm": middle_mm}
     if pose is PoseSource.EXTENSION:
-        state = inverse_kinematics(geom, 0.0, 0.0)
+        try:
+            state = inverse_kinematics(geom, 0.0, 0.0)
+        except KinematicsError as exc:  # phalanx lengths the linkage cannot be fitted to
+            raise _no_pose(given, "full extension", exc) from exc
         return _out(finger, geom, state, geom.l_proximal, pose)
     if pose is PoseSource.CALIBRATION:
         stroke = geom.calibration_stroke if stroke_mm is None else stroke_mm
         c2 = calibration_stop_mm(geom) if c2_mm is None else c2_mm
         q_b = calibration_q_b(geom, stroke, c2)
-        l_lm, state = calibrate_proximal(geom, stroke, q_b, c2)
+        try:
+            l_lm, state = calibrate_proximal(geom, stroke, q_b, c2)
+        except KinematicsError as exc:
+            raise _no_pose({**given, "stroke_mm": stroke_mm, "c2_mm": c2_mm},
+                           "the calibration condition", exc) from exc  # fmt: skip
         return _out(finger, geom, state, float(l_lm), pose)
     if stroke_mm is None or q_B_deg is None:
         missing = "stroke_mm" if stroke_mm is None else "q_B_deg"

@@ -14,10 +14,11 @@ from app.auth import audit
 from app.db.base import utcnow
 from app.db.enums import AuditAction
 from app.db.models import FingerMeasurement
+from app.schemas.common import DB_ID_MAX
 from app.schemas.patients import MeasurementCreate, MeasurementOut
 
 router = APIRouter(prefix="/patients/{patient_id}/finger-measurements", tags=["measurements"])
-MeasurementId = Annotated[int, Path(ge=1)]
+MeasurementId = Annotated[int, Path(ge=1, le=DB_ID_MAX)]
 
 
 @router.get("", response_model=Page[MeasurementOut])

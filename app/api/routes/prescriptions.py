@@ -15,6 +15,7 @@ from app.auth import audit
 from app.db.enums import AuditAction, PrescriptionStatus
 from app.db.models import Prescription, ProtocolTemplate
 from app.protocols.checks import check_for_patient
+from app.schemas.common import DB_ID_MAX
 from app.schemas.protocols import (
     PrescriptionCreate,
     PrescriptionOut,
@@ -25,7 +26,7 @@ from app.schemas.protocols import (
 )
 
 router = APIRouter(prefix="/patients/{patient_id}/prescriptions", tags=["prescriptions"])
-PrescriptionId = Annotated[int, Path(ge=1)]
+PrescriptionId = Annotated[int, Path(ge=1, le=DB_ID_MAX)]
 
 
 @router.get("", response_model=Page[PrescriptionOut])

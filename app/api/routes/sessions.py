@@ -29,6 +29,7 @@ from app.db.enums import (
 from app.db.models import Device, Prescription, SessionEvent, TherapySession
 from app.protocols.checks import check_for_patient
 from app.protocols.params import protocol_fingers
+from app.schemas.common import DB_ID_MAX
 from app.schemas.protocols import protocol_adapter
 from app.schemas.sessions import (
     SessionCancel,
@@ -43,7 +44,7 @@ from app.sessions.runner import Request as RunnerRequest
 from app.sessions.states import LIVE
 
 router = APIRouter(prefix="/patients/{patient_id}/sessions", tags=["sessions"])
-SessionId = Annotated[int, Path(ge=1)]
+SessionId = Annotated[int, Path(ge=1, le=DB_ID_MAX)]
 HOST_RATE_HZ = 20.0  # host link every 0.05 s (sec:board, fig:sample)
 
 
@@ -174,8 +175,12 @@ def read_telemetry(
     patient: ReadablePatient,
     caller: CurrentCaller,
     db: Db,
-    from_s: Annotated[float, Query(ge=0.0, description="window start, session time s")] = 0.0,
-    to_s: Annotated[float | None, Query(gt=0.0, description="window end, s")] = None,
+    from_s: Annotated[
+        float, Query(ge=0.0, allow_inf_nan=False, description="window start, session time s")
+    ] = 0.0,
+    to_s: Annotated[
+        float | None, Query(gt=0.0, allow_inf_nan=False, description="window end, s")
+    ] = None,
 ) -> TelemetryWindow:
     """Stored telemetry of at most 120 s of the session (page through longer sessions)."""
     s = owned(db, TherapySession, session_id, patient, "session")

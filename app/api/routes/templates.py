@@ -13,10 +13,11 @@ from app.api.pagination import Page, Paging
 from app.auth import audit
 from app.db.enums import AuditAction
 from app.db.models import ProtocolTemplate
+from app.schemas.common import DB_ID_MAX
 from app.schemas.protocols import TemplateCreate, TemplateOut, TemplateUpdate
 
 router = APIRouter(prefix="/protocol-templates", tags=["protocols"])
-TemplateId = Annotated[int, Path(ge=1)]
+TemplateId = Annotated[int, Path(ge=1, le=DB_ID_MAX)]
 
 
 def _template(db: Db, template_id: int) -> ProtocolTemplate:

@@ -20,10 +20,11 @@ from app.auth.revocation import (
 from app.db.base import utcnow
 from app.db.enums import AuditAction, Role
 from app.db.models import User
+from app.schemas.common import DB_ID_MAX
 from app.schemas.users import UserCreate, UserOut, UserUpdate
 
 router = APIRouter(prefix="/users", tags=["users"])
-UserId = Annotated[int, Path(ge=1)]
+UserId = Annotated[int, Path(ge=1, le=DB_ID_MAX)]
 
 
 @router.get("", response_model=Page[UserOut])
