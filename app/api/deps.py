@@ -83,24 +83,31 @@ def unauthenticated(detail: str) -> ProblemError:
     )
 
 
-def get_caller(
-    request: Request,
-    db: Db,
-    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
-) -> Caller:
-    """The authenticated caller, or 401."""
+Credentials = Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]
+
+
+def authenticate(request: Request, db: Session, credentials: Credentials) -> Caller:
+    """The caller of ``credentials`` (one indexed lookup; call it in a worker thread), or
+    401. Every request checks its token in the database, so a revocation, an expiry or a
+    deactivation acts on the next request; who the token belongs to is also remembered in
+    memory, where only the emergency stops look (:mod:`app.auth.principals`)."""
     if credentials is None:
         raise unauthenticated("a bearer token is required")
     token = find_token(db, credentials.credentials)
     if token is None:
         raise unauthenticated("the token is invalid, expired or revoked")
     user = token.user
-    request.app.state.principals.remember(  # for e-stops without the database
+    principal = request.app.state.principals.remember(
         credentials.credentials,
         Principal(token.id, user.id, user.role, user.full_name, token.expires_at),
     )
     client = request.client.host if request.client else None
-    return Caller(user=user, client=client, token_id=token.id)
+    return Caller(user=user, client=client, token_id=token.id, principal=principal)
+
+
+def get_caller(request: Request, db: Db, credentials: Credentials) -> Caller:
+    """The authenticated caller (:func:`authenticate`), or 401."""
+    return authenticate(request, db, credentials)
 
 
 CurrentCaller = Annotated[Caller, Depends(get_caller)]
@@ -128,23 +135,26 @@ _READABLE = {  # per role, built once: the check runs on most requests
 }
 
 
-def readable_patient(
-    request: Request,
-    db: Db,
-    caller: CurrentCaller,
-    patient_id: Annotated[int, Path(ge=1, le=DB_ID_MAX)],
-    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
-) -> Patient:
-    """The patient of the path, if the caller may see it (404 otherwise, existence hidden);
-    existence and access in one query."""
+PatientIdPath = Annotated[int, Path(ge=1, le=DB_ID_MAX)]
+
+
+def find_readable_patient(db: Session, caller: Caller, patient_id: int) -> Patient:
+    """Patient ``patient_id`` if ``caller`` may see it (404 otherwise, existence hidden);
+    existence and access in one query. The caller's principal remembers it (an e-stop of
+    this patient's sessions then needs no database)."""
     patient = db.scalars(
         _READABLE[caller.role], {"patient_id": patient_id, **viewer(caller.user)}
     ).first()
     if patient is None:
         raise not_found("patient", patient_id)
-    if credentials is not None:
-        request.app.state.principals.saw_patient(credentials.credentials, patient.id)
+    if caller.principal is not None:
+        caller.principal.patients.add(patient.id)
     return patient
+
+
+def readable_patient(db: Db, caller: CurrentCaller, patient_id: PatientIdPath) -> Patient:
+    """The patient of the path (:func:`find_readable_patient`)."""
+    return find_readable_patient(db, caller, patient_id)
 
 
 async def treatable_patient(

@@ -40,6 +40,7 @@ class Caller:
     user: User
     client: str | None
     token_id: int | None = None
+    principal: Any = None  # app.auth.principals.Principal of the token, when authenticated
 
     @property
     def id(self) -> int:

@@ -7,9 +7,10 @@ token belongs to (:class:`Principal`); the e-stop routes look the token up here 
 go to the database only for a token not seen yet (through the recording pool, never the
 requests').
 
-What the cache may decide is only an emergency stop (the safe direction). It forgets a
-token when access ends (:mod:`app.auth.revocation` events: logout, password change,
-deactivation) and at the token's expiry; it remembers at most :data:`CAPACITY` tokens
+What the cache may decide is only an emergency stop (the safe direction): every other
+request checks its token in the database. It forgets a token when access ends
+(:mod:`app.auth.revocation` events: logout, password change, deactivation, a role change)
+and at the token's expiry; it remembers at most :data:`CAPACITY` tokens
 (least recently used forgotten first). Patients the principal was seen to read are
 remembered too: a patient e-stops only the sessions of their own record.
 """
@@ -78,13 +79,6 @@ class PrincipalCache:
             while len(self._by_key) > self.capacity:
                 self._by_key.popitem(last=False)
         return principal
-
-    def saw_patient(self, token: str, patient_id: int) -> None:
-        """The token's user was just allowed to read patient ``patient_id``."""
-        with self._lock:
-            p = self._by_key.get(digest(token))
-            if p is not None:
-                p.patients.add(patient_id)
 
     def lookup(self, token: str) -> Principal | None:
         """The live principal of ``token``, or None (unknown, expired or forgotten)."""

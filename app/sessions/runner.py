@@ -57,7 +57,7 @@ log = logging.getLogger(__name__)
 
 MAX_STEP_S = 0.1  # a stalled runner slows the program instead of jumping its references
 WAKE_S = 0.05  # the runner's longest sleep without telemetry (guard stamp, requests, faults)
-SAFE_SHOW_S = 0.5  # after the end, how long viewers are shown frames until the fingers rest
+SETTLE_MAX_S = 0.5  # at the end, how long frames are recorded until the fingers rest
 LINK_SILENCE_S = 3.0
 HOST_FAULTS = frozenset({FaultCode.NONE, FaultCode.LINK_LOST})
 
@@ -210,7 +210,6 @@ class SessionRunner:
                 self._finish(SessionState.ABORTED, f"service error: {err!r}", None,
                              priority=EventPriority.ALARM)  # fmt: skip
         finally:
-            self._show_safe_state()
             self.device.guard(None)
             for unsubscribe in self._unsubscribe:
                 unsubscribe()
@@ -218,11 +217,12 @@ class SessionRunner:
             self.ended.set()
             self.on_end(self)
 
-    def _show_safe_state(self) -> None:
-        """After the end: publish (not store) telemetry until a frame shows every finger of
-        the session at PWM 0, at most :data:`SAFE_SHOW_S`, so every viewer sees the stop
-        (an e-stop ends the session before the board's next frame)."""
-        deadline = time.monotonic() + SAFE_SHOW_S
+    def _settle(self) -> None:
+        """Before the end is recorded: keep recording (and showing) telemetry until a frame
+        shows every finger of the session at PWM 0, at most :data:`SETTLE_MAX_S`, so the
+        stored session and every viewer see the stop (an e-stop is handled before the
+        board's next frame). A session that lost its link waits the whole bound."""
+        deadline = time.monotonic() + SETTLE_MAX_S
         while time.monotonic() < deadline:
             self.guard.progress()
             try:
@@ -231,7 +231,11 @@ class SessionRunner:
                 continue
             if sample is None:
                 continue
-            self._record(wall, sample, store=False)
+            try:
+                self._record(wall, sample)
+            except Exception:  # a failing recorder must not keep the end from being stored
+                log.exception("session %s: a frame at the end was not recorded", self.session_id)
+                return
             if all(sample.fingers[ch].raw.pwm == 0.0 for ch in self.channels.values()):
                 return
 
@@ -253,9 +257,8 @@ class SessionRunner:
         if batch and self.state is SessionState.RUNNING and len(obs) == len(self.fingers):
             self._apply(self.program.step(min(MAX_STEP_S, self._dt), obs))
 
-    def _record(self, wall: float, sample: HostSample, *, store: bool = True) -> None:
-        """Store ``sample`` in the chunk being filled (unless ``store`` is false) and publish
-        it to the viewers."""
+    def _record(self, wall: float, sample: HostSample) -> None:
+        """Store ``sample`` in the chunk being filled and publish it to the viewers."""
         if self._t0 is None:
             self._t0 = sample.host_time_s
         t = sample.host_time_s - self._t0
@@ -267,8 +270,7 @@ class SessionRunner:
             raw, pose = fs.raw, fs.pose
             q1 = pose.q1 if pose is not None else None
             q2 = pose.q2 if pose is not None else None
-            if store:
-                self._last_obs[f] = Observation(raw.stroke_mm, raw.force_n, q1, q2)
+            self._last_obs[f] = Observation(raw.stroke_mm, raw.force_n, q1, q2)
             mcp = POSE_MISSING_RAD if q1 is None else q1
             pip = POSE_MISSING_RAD if q2 is None else q2
             rows.append((raw.stroke_mm, raw.q_B, raw.force_n, raw.pwm, raw.pwm_limit, mcp, pip,
@@ -284,11 +286,10 @@ class SessionRunner:
                 "mode": raw.mode.name,
                 "fault": raw.fault.name,
             }
-        if store:
-            self.samples += 1
-            self._buffer.add(t, rows)
-            if self._buffer.span_s >= self.flush_s - 1e-9:
-                self.recorder.chunk(*self._buffer.take())
+        self.samples += 1
+        self._buffer.add(t, rows)
+        if self._buffer.span_s >= self.flush_s - 1e-9:
+            self.recorder.chunk(*self._buffer.take())
         self.broadcaster.publish_telemetry(
             json.dumps(
                 {
@@ -466,6 +467,7 @@ class SessionRunner:
         """End the session: fingers IDLE (unless e-stopped), last chunk, terminal event."""
         if idle and not self.estopped:
             self._send({ch: FingerCommand(Mode.IDLE) for ch in self.channels.values()})
+        self._settle()
         self.recorder.chunk(*self._buffer.take())
         self.state = state
         self.phase = "done"

@@ -140,6 +140,7 @@ class Station:
             with self.http() as c:
                 c.post(f"{self.base}/sessions/{session_id}/estop")
             runner.ended.wait(10.0)
+        self.wait_end(session_id)  # recorded: its telemetry is stored before its end
 
 
 @contextmanager

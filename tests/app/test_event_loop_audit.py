@@ -8,8 +8,12 @@ pool's connections waited for the loop. Two checks:
   every statement and every pool checkout made on the loop's thread, while the test walks
   the API a therapist, an admin and a patient use (reads, writes, reports, the live view, the
   e-stops) and then while 60 closed-loop clients (another process) load it. Any is a defect.
-* **Lag**: the service's loop monitor (``app/sessions/liveness.py``) wakes every 20 ms and
-  notes how late; under that load its worst lateness must stay under 50 ms, and the live
+* **Blocking calls**: a profile hook on the loop's thread times every call into C code (a
+  query, a sleep, a file read, a lock); under that load none may last more than 50 ms. (The
+  loop's own wait for events is excluded.) The loop monitor's lateness
+  (``app/sessions/liveness.py``) is a coarser view: it also counts the loop waiting for the
+  interpreter lock behind the service's other threads, so under load it is held to the
+  stall guard's threshold instead (0.2 s: the session must not be stopped), and the live
   session's viewer keeps receiving 20 samples/s.
 """
 
@@ -27,9 +31,12 @@ from typing import Any
 import pytest
 from sqlalchemy import event, text
 
+from app.cli import freeze_startup_heap
 from tests.app.station import Station, open_station
 
-LAG_MAX_S = 0.05
+BLOCKING_MAX_S = 0.05
+LOOP_WAITS = frozenset({"run_forever", "run_until_complete", "run", "select", "poll",
+                        "control", "_run_once"})  # the loop's own wait for events
 LOAD_CLIENTS = 60
 LOAD_S = 6.0
 
@@ -73,6 +80,44 @@ class LoopThreadAudit:
             event.remove(engine, "before_cursor_execute", self._on_sql)
             event.remove(engine.pool, "checkout", self._on_checkout)
             event.remove(engine.pool, "checkin", self._on_checkin)
+
+
+class BlockingCallProbe:
+    """Every call into C code on the loop's thread that lasted more than ``limit_s`` (wall
+    time), from a profile hook installed on that thread."""
+
+    def __init__(self, loop: Any, limit_s: float = BLOCKING_MAX_S) -> None:
+        self.loop = loop
+        self.limit_s = limit_s
+        self.slow: list[tuple[str, float]] = []
+        self._starts: list[list[Any]] = []  # [start, ran Python code] per open C call
+        self._installed = threading.Event()
+
+    def _hook(self, _frame: Any, what: str, arg: Any) -> None:
+        if what == "c_call":
+            self._starts.append([time.perf_counter(), False])
+        elif what == "call" and self._starts:
+            self._starts[-1][1] = True  # a C call running Python code (any(), a callback)
+        elif what in ("c_return", "c_exception") and self._starts:
+            start, ran_python = self._starts.pop()
+            took = time.perf_counter() - start
+            name = getattr(arg, "__name__", repr(arg))
+            if took > self.limit_s and not ran_python and name not in LOOP_WAITS:
+                self.slow.append((getattr(arg, "__qualname__", name), took))
+
+    def __enter__(self) -> BlockingCallProbe:
+        def install() -> None:
+            sys.setprofile(self._hook)
+            self._installed.set()
+
+        self.loop.call_soon_threadsafe(install)
+        assert self._installed.wait(5.0)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        done = threading.Event()
+        self.loop.call_soon_threadsafe(lambda: (sys.setprofile(None), done.set()))
+        done.wait(5.0)
 
 
 @pytest.fixture(scope="module")
@@ -154,7 +199,34 @@ def _load(station: Station, clients: int, seconds: float) -> subprocess.Popen:
     )  # fmt: skip
 
 
-def test_under_load_the_loop_stays_responsive_and_the_session_streams(station: Station, audit):
+def _loaded(station: Station) -> tuple[dict, float, float]:
+    """Run the load; its result and the window (wall clock). The heap so far is frozen
+    first, as ``exohand serve`` freezes its start-up heap: a full collection of this test
+    process's heap stops every thread for 100-200 ms, which would measure pytest."""
+    freeze_startup_heap()
+    load = _load(station, LOAD_CLIENTS, LOAD_S)
+    t0 = time.time()
+    out, _ = load.communicate(timeout=LOAD_S + 30.0)
+    result = json.loads(out)
+    assert result["timeouts"] == 0 and result["answers"] > 100, result
+    assert set(result["status"]) <= {"200", "503"}, result
+    return result, t0, time.time()
+
+
+def test_under_load_no_call_blocks_the_loop(station: Station, audit):
+    """With the profile hook on (it slows the loop's thread several times over)."""
+    device_id = station.add_device("LOOP-BLOCK")
+    sid = station.live(device_id)
+    viewer = station.viewer(sid)
+    viewer.wait_for(lambda m: m["type"] == "telemetry", 5.0)
+    with BlockingCallProbe(station.app.state.sessions.loop) as probe:
+        _loaded(station)
+    station.end(sid)
+    assert audit.violations == [], "\n\n".join(audit.violations[:3])
+    assert probe.slow == [], f"blocking calls on the event loop: {probe.slow[:5]}"
+
+
+def test_under_load_the_loop_keeps_up_and_the_session_streams(station: Station):
     device_id = station.add_device("LOOP-LOAD")
     sid = station.live(device_id)
     viewer = station.viewer(sid)
@@ -162,11 +234,7 @@ def test_under_load_the_loop_stays_responsive_and_the_session_streams(station: S
     monitor = station.app.state.sessions.loop_monitor
     time.sleep(0.5)
     monitor.max_lag_s = 0.0
-    load = _load(station, LOAD_CLIENTS, LOAD_S)
-    t0 = time.time()
-    out, _ = load.communicate(timeout=LOAD_S + 30.0)
-    t1 = time.time()
-    result = json.loads(out)
+    _, t0, t1 = _loaded(station)
     lag = monitor.max_lag_s
     arrivals = [t for t, m in zip(viewer.arrivals, viewer.messages, strict=False)
                 if m["type"] == "telemetry" and t0 + 1.0 <= t < t1 - 1.0]  # fmt: skip
@@ -174,9 +242,7 @@ def test_under_load_the_loop_stays_responsive_and_the_session_streams(station: S
                for a in range(int(t0) + 2, int(t1) - 1)]  # fmt: skip
     state = station.session(sid)["state"]
     station.end(sid)
-    assert result["timeouts"] == 0 and result["answers"] > 100, result
-    assert set(result["status"]) <= {"200", "503"}, result
-    assert audit.violations == [], "\n\n".join(audit.violations[:3])
-    assert lag < LAG_MAX_S, f"the event loop was blocked {lag * 1e3:.0f} ms under load"
+    stall_s = station.app.state.settings.loop_stall_s
+    assert lag < stall_s, f"the event loop lagged {lag * 1e3:.0f} ms under load"
     assert state == "running" and station.device(device_id).guard_stops == 0
     assert buckets and min(buckets) >= 19, buckets

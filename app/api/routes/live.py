@@ -21,7 +21,17 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.security import HTTPAuthorizationCredentials
 from sqlalchemy import select
 
-from app.api.deps import CurrentCaller, Db, ReadablePatient, bearer, owned
+from app.api.deps import (
+    Credentials,
+    CurrentCaller,
+    Db,
+    PatientIdPath,
+    ReadablePatient,
+    authenticate,
+    bearer,
+    find_readable_patient,
+    owned,
+)
 from app.api.estop import (
     await_ack,
     principal_for,
@@ -218,19 +228,26 @@ def live_status(
 
 
 @router.get("/{session_id}/summary", response_model=SessionSummary)
-def session_summary(
-    session_id: SessionId, patient: ReadablePatient, caller: CurrentCaller, db: Db
-) -> SessionSummary:
+async def session_summary(
+    session_id: SessionId, patient_id: PatientIdPath, request: Request,
+    credentials: Credentials, db: Db,
+) -> SessionSummary:  # fmt: skip
     """The outcome measures: stored once the session has ended; before that, the measures
     of what has been stored so far."""
-    # A worker thread: a lookup, the audit insert and its commit; measures of a session not
-    # yet ended are computed from its samples.
-    s = owned(db, TherapySession, session_id, patient, "session")
-    audit.record_read(db, caller, "session_summary", s.id, patient.id)
-    db.commit()
-    if s.state in TERMINAL and s.summary:
-        return SessionSummary.model_validate(s.summary)
-    return SessionSummary.model_validate(summarize(db, s))
+    # One of the most read endpoints: all its database work in one worker-thread hop (the
+    # access check, the lookup, the audit insert and its commit; the measures of a session
+    # not yet ended, from its samples).
+    def work() -> SessionSummary:
+        caller = authenticate(request, db, credentials)
+        patient = find_readable_patient(db, caller, patient_id)
+        s = owned(db, TherapySession, session_id, patient, "session")
+        audit.record_read(db, caller, "session_summary", s.id, patient.id)
+        db.commit()
+        if s.state in TERMINAL and s.summary:
+            return SessionSummary.model_validate(s.summary)
+        return SessionSummary.model_validate(summarize(db, s))
+
+    return await run_in_threadpool(work)
 
 
 # --- the WebSocket stream -----------------------------------------------------------------------

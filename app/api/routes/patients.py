@@ -4,19 +4,22 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Path, Query
+from fastapi import APIRouter, Path, Query, Request
+from fastapi.concurrency import run_in_threadpool
 from pydantic import TypeAdapter
 from sqlalchemy import bindparam, or_, select
 
 from app.api.crud import apply_changes
 from app.api.deps import (
     AdminCaller,
+    Credentials,
     CurrentCaller,
     Db,
     ReadablePatient,
     Revocations,
     StaffCaller,
     TreatablePatient,
+    authenticate,
     flush,
 )
 from app.api.pagination import Page, Paging, fetch_page_rows
@@ -56,8 +59,9 @@ _THERAPISTS = (
 
 
 @router.get("", response_model=Page[PatientOut])
-def list_patients(
-    caller: CurrentCaller,
+async def list_patients(
+    request: Request,
+    credentials: Credentials,
     db: Db,
     page: Paging,
     q: Annotated[
@@ -65,16 +69,23 @@ def list_patients(
     ] = None,
 ) -> Page[PatientOut]:
     """The patients the caller may see, by identifier."""
-    # Three indexed queries, the audit insert and its commit (docs/service-design.md).
-    params = {**viewer(caller.user), "like": f"%{(q or '').lower()}%"}
-    rows, total = fetch_page_rows(db, _LIST[(caller.role, bool(q))], page, params)
-    therapists = _therapist_ids(db, [r.id for r in rows])
-    items = _ITEMS.validate_python(  # the rows end with _total, which zip leaves out
-        [dict(zip(_LIST_KEYS, r, strict=False), therapist_ids=therapists[r.id]) for r in rows]
-    )
-    audit.record_reads(db, caller, "patient", [(r.id, r.id) for r in rows])
-    db.commit()  # the read's audit entry, last: the write lock is held only for the commit
-    return Page(items=items, total=total, limit=page.limit, offset=page.offset)
+    # The most read endpoint: all its database work in one worker-thread hop (the token,
+    # three indexed queries, the audit insert and its commit; docs/service-design.md
+    # "Thread hops").
+    def work() -> Page[PatientOut]:
+        caller = authenticate(request, db, credentials)
+        params = {**viewer(caller.user), "like": f"%{(q or '').lower()}%"}
+        rows, total = fetch_page_rows(db, _LIST[(caller.role, bool(q))], page, params)
+        therapists = _therapist_ids(db, [r.id for r in rows])
+        items = _ITEMS.validate_python(  # the rows end with _total, which zip leaves out
+            [dict(zip(_LIST_KEYS, r, strict=False), therapist_ids=therapists[r.id])
+             for r in rows]
+        )  # fmt: skip
+        audit.record_reads(db, caller, "patient", [(r.id, r.id) for r in rows])
+        db.commit()  # the read's audit entry, last: the write lock is held only for the commit
+        return Page(items=items, total=total, limit=page.limit, offset=page.offset)
+
+    return await run_in_threadpool(work)
 
 
 def _therapist_ids(db: Db, patient_ids: list[int]) -> dict[int, list[int]]:
