@@ -87,7 +87,7 @@ sys.path[:] = (
     + [p for p in sys.path if Path(p or ".").resolve() != BENCH_DIR]
     + [str(BENCH_DIR)]
 )
-from service import PASSWORD, Boards, Clinic, check, cpu_s, die_with_parent  # noqa: E402
+from service import PASSWORD, Boards, Clinic, Service, check, cpu_s, die_with_parent  # noqa: E402
 
 CONCURRENCY = (20, 60, 200, 500)
 ANSWER_TIMEOUT_S = 10.0
@@ -348,60 +348,10 @@ def run_worker() -> None:
 # --- the service under load ------------------------------------------------------------------
 
 
-class LoadService:
-    """``exohand serve`` on a free port with the database at ``database_url`` (the
-    environment of ``bench/service.py``'s service: cheap password hashing for the logins)."""
-
-    def __init__(self, folder: str, database_url: str) -> None:
-        import socket
-
-        import httpx
-
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            self.port = s.getsockname()[1]
-        self.base = f"http://127.0.0.1:{self.port}/api/v1"
-        env = {**os.environ, "PYTHONUNBUFFERED": "1", "EXOHAND_ARGON2_TIME_COST": "1",
-               "EXOHAND_ARGON2_MEMORY_COST_KIB": "8"}  # fmt: skip
-        self.log_path = Path(folder) / "service.log"
-        self._log = open(self.log_path, "w")  # noqa: SIM115 (closed in close())
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "app.entry", "serve", "--port", str(self.port),
-             "--database-url", database_url, "--log-level", "warning"],
-            stdout=subprocess.DEVNULL, stderr=self._log, env=env, preexec_fn=die_with_parent,
-        )  # fmt: skip
-        deadline = time.monotonic() + 90.0
-        while True:
-            try:
-                if httpx.get(f"{self.base}/health", timeout=2).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if time.monotonic() > deadline or self.proc.poll() is not None:
-                self.close()
-                raise RuntimeError(f"the service did not start:\n{self.log_tail()}")
-            time.sleep(0.2)
-
-    def token(self, who: str) -> str:
-        import httpx
-
-        r = httpx.post(f"{self.base}/auth/login",
-                       json={"email": f"{who}@exohand.local", "password": PASSWORD})  # fmt: skip
-        r.raise_for_status()
-        return str(r.json()["access_token"])
-
-    def log_tail(self, lines: int = 30) -> str:
-        return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
-
-    def close(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=10)
-        self._log.close()
+def LoadService(folder: str, database_url: str) -> Service:  # noqa: N802 (a constructor)
+    """``exohand serve`` on ``database_url``, as a clinic runs it (the emulator warmed at
+    start-up); ``bench/service.py``'s service otherwise (cheap password hashing)."""
+    return Service(folder, database_url, warm_emulator=True)
 
 
 class PgDatabase:
@@ -528,7 +478,7 @@ def min_bucket(arrivals: list[float], t_start: float, t_end: float) -> int | Non
 class Bench:
     """One backend's service prepared for the windows (see the module doc)."""
 
-    def __init__(self, svc: LoadService) -> None:
+    def __init__(self, svc: Service) -> None:
         self.svc = svc
         self.check = check
         self.clinic = Clinic(svc, Boards())  # type: ignore[arg-type] (its base and token())

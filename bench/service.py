@@ -101,9 +101,12 @@ def percentile(values: list[float], q: float) -> float:
 
 
 class Service:
-    """``exohand serve`` on a free port with a fresh SQLite database."""
+    """``exohand serve`` on a free port: a fresh SQLite database in ``folder``, or the one at
+    ``database_url``; the emulator's compilation at start-up only when ``warm_emulator``."""
 
-    def __init__(self, folder: str) -> None:
+    def __init__(
+        self, folder: str, database_url: str | None = None, *, warm_emulator: bool = False
+    ) -> None:
         import socket
 
         with socket.socket() as s:
@@ -111,12 +114,14 @@ class Service:
             self.port = s.getsockname()[1]
         self.base = f"http://127.0.0.1:{self.port}/api/v1"
         env = {**os.environ, "PYTHONUNBUFFERED": "1", "EXOHAND_ARGON2_TIME_COST": "1",
-               "EXOHAND_ARGON2_MEMORY_COST_KIB": "8", "EXOHAND_WARM_EMULATOR": "false"}  # fmt: skip
+               "EXOHAND_ARGON2_MEMORY_COST_KIB": "8",
+               "EXOHAND_WARM_EMULATOR": "true" if warm_emulator else "false"}  # fmt: skip
         self.log_path = Path(folder) / "service.log"
         self._log = open(self.log_path, "w")  # noqa: SIM115 (closed in close())
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "app.entry", "serve", "--port", str(self.port),
-             "--database-url", f"sqlite:///{folder}/service.db", "--log-level", "warning"],
+             "--database-url", database_url or f"sqlite:///{folder}/service.db",
+             "--log-level", "warning"],
             stdout=subprocess.DEVNULL, stderr=self._log, env=env,
             preexec_fn=die_with_parent,
         )  # fmt: skip
@@ -128,7 +133,8 @@ class Service:
             except httpx.TransportError:
                 pass
             if time.monotonic() > deadline or self.proc.poll() is not None:
-                raise RuntimeError("the service did not start")
+                self.close()
+                raise RuntimeError(f"the service did not start:\n{self.log_tail()}")
             time.sleep(0.2)
 
     def token(self, who: str) -> str:
@@ -143,12 +149,15 @@ class Service:
         return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
 
     def close(self) -> None:
-        self.proc.terminate()
-        try:
-            self.proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-        self._log.close()
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=10)
+        if not self._log.closed:
+            self._log.close()
 
 
 def check(r: httpx.Response, status: int = 200) -> dict:
