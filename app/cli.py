@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import sys
 
 from sqlalchemy.engine import make_url
 
@@ -43,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
     base = f"http://{settings.host}:{settings.port}"
     print(f"serving on {base}  (API {base}/api/v1, docs {base}/docs)", flush=True)
     freeze_startup_heap()
+    sys.setswitchinterval(settings.switch_interval_s)
     # Live telemetry is small JSON at 20 Hz per viewer: per-message compression would cost
     # more CPU than it saves bytes on a clinic network.
     uvicorn.run(

@@ -70,6 +70,12 @@ class Settings(BaseSettings):
         description="the event loop without progress this long has the boards it serves "
         "emergency-stopped (docs/safety.md 'Host stall guard'), s",
     )  # fmt: skip
+    switch_interval_s: float = Field(
+        default=0.005, gt=0.0, le=0.1,
+        description="the interpreter's thread switch interval (sys.setswitchinterval) in "
+        "exohand serve: how long a thread waiting for the interpreter lock waits before the "
+        "running one is asked to let go, s",
+    )  # fmt: skip
     shutdown_grace_s: float = Field(
         default=5.0, gt=0.0, description="longest wait for open requests at shutdown, s"
     )
