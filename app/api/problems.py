@@ -19,6 +19,7 @@ from pydantic import BaseModel, Field
 from sqlalchemy.exc import DBAPIError
 from sqlalchemy.exc import TimeoutError as PoolTimeoutError
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
 from app.db.enums import Finger, ProtocolKind, Trajectory
 from app.db.errors import is_transient
@@ -121,7 +122,25 @@ async def _http_handler(request: Request, exc: StarletteHTTPException) -> JSONRe
     title = HTTPStatus(exc.status_code).phrase
     detail = exc.detail if isinstance(exc.detail, str) and exc.detail != title else None
     problem = Problem(title=title, status=exc.status_code, detail=detail)
-    return _response(problem, request, exc.headers)
+    headers = exc.headers
+    if exc.status_code == 405:  # Starlette names only the first route of the path's methods
+        headers = {**(headers or {}), "Allow": ", ".join(_allowed_methods(request))}
+    return _response(problem, request, headers)
+
+
+_METHODS = ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS")
+
+
+def _allowed_methods(request: Request) -> list[str]:
+    """Every method some route of the application serves at the request's path (RFC 9110
+    15.5.6: a 405 lists them all in ``Allow``), found by asking the routes (included
+    routers resolve their own) whether they would serve each method there."""
+    routes = request.app.router.routes
+    return [
+        method
+        for method in _METHODS
+        if any(r.matches({**request.scope, "method": method})[0] is Match.FULL for r in routes)
+    ]
 
 
 # Discriminator tags pydantic puts into error locations, keyed by the element before them;
@@ -203,6 +222,7 @@ def install(app: FastAPI) -> None:
 
 
 _PROBLEM_TEXT = {
+    400: "Request body that cannot be read as JSON (not UTF-8, nested too deep)",
     401: "Not authenticated",
     403: "Not allowed for this role",
     404: "Not found or not visible to the caller",

@@ -3,6 +3,7 @@
 * NUL characters (``\\u0000``) and lone UTF-16 surrogates in any string of the path, the
   query or a JSON body (keys included): PostgreSQL refuses NUL in text, and neither
   database can store a string that is not valid Unicode;
+* query parameters the route does not declare (refused like unknown body fields);
 * NaN and Infinity anywhere in a JSON body, free-form documents (EMG calibrations) included:
   Python's ``json`` reads the tokens ``NaN``, ``Infinity`` and ``-Infinity`` (and ``1e999``
   as infinity), which JSON does not have and PostgreSQL's JSON types refuse.
@@ -98,9 +99,42 @@ def _is_json(request: Request) -> bool:
     )
 
 
+_DECLARED: dict[int, frozenset[str]] = {}  # query parameter names per route (id), built once
+
+
+def _declared_query(route: Any) -> frozenset[str] | None:
+    """The query parameters ``route`` declares, its dependencies' included (None: not an
+    API route, nothing to compare with)."""
+    dependant = getattr(route, "dependant", None)
+    if dependant is None:
+        return None
+    names = _DECLARED.get(id(route))
+    if names is None:
+        found: set[str] = set()
+        stack = [dependant]
+        while stack:  # the route's own parameters and every (sub-)dependency's
+            current = stack.pop()
+            found.update(p.alias for p in current.query_params)
+            stack.extend(current.dependencies)
+        names = _DECLARED[id(route)] = frozenset(found)
+    return names
+
+
+def _unknown_query_errors(conn: HTTPConnection) -> Iterator[dict[str, Any]]:
+    """An undeclared query parameter is refused (a misspelt ``ofset`` would otherwise be
+    dropped silently, as unknown body fields are refused by ``app.schemas.common.In``)."""
+    declared = _declared_query(conn.scope.get("route"))
+    if declared is None:
+        return
+    for name in dict.fromkeys(conn.query_params.keys()):
+        if name not in declared:
+            yield {"type": "extra_forbidden", "loc": ("query", name),
+                   "msg": "unknown query parameter", "input": conn.query_params[name]}  # fmt: skip
+
+
 async def check_request(conn: HTTPConnection) -> None:
-    """Refuse a request carrying NUL, invalid Unicode or non-finite numbers (422; a
-    WebSocket: closed with 1008)."""
+    """Refuse a request carrying NUL, invalid Unicode or non-finite numbers, or an unknown
+    query parameter (422; a WebSocket: closed with 1008)."""
     errors = [
         *_params_errors("path", conn.path_params),
         *_params_errors("query", conn.query_params),
@@ -110,6 +144,7 @@ async def check_request(conn: HTTPConnection) -> None:
             raise WebSocketException(WS_POLICY_VIOLATION, f"{errors[0]['msg']} in "
                                      + ".".join(str(p) for p in errors[0]["loc"]))  # fmt: skip
         return
+    errors.extend(_unknown_query_errors(conn))
     route = conn.scope.get("route")
     if (
         isinstance(conn, Request)

@@ -14,7 +14,7 @@ against one patient's limits. Bounds and their sources:
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -31,8 +31,16 @@ Speed = Annotated[Number, Field(gt=0.0, le=SPEED_MAX_MM_S, description="stroke s
 Hold = Annotated[Number, Field(ge=0.0, le=120.0, description="hold time at a target, s")]
 
 
+def _tag_required(schema: dict[str, Any]) -> None:
+    """List the discriminator (``kind``, ``trajectory``) as required in the JSON schema: it
+    selects the model, so a document without it is refused whatever the Python default."""
+    for tag in ("kind", "trajectory"):
+        if tag in schema.get("properties", {}) and tag not in schema.get("required", []):
+            schema["required"] = [tag, *schema.get("required", [])]
+
+
 class _Doc(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", json_schema_extra=_tag_required)
 
 
 class RampFinger(_Doc):

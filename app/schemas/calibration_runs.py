@@ -7,7 +7,7 @@ from typing import Any
 from pydantic import BaseModel, Field
 
 from app.db.enums import Finger
-from app.schemas.common import DbId, In, Number
+from app.schemas.common import Boolean, DbId, In, Number
 from app.schemas.patients import CalibrationOut, LimitsOut
 
 
@@ -60,7 +60,7 @@ class CalibrationRunOut(BaseModel):
 
 class CalibrationCapture(In):
     hold_s: Number = Field(1.0, ge=0.2, le=10.0, description="hold window read, s")
-    apply_limits: bool = Field(
+    apply_limits: Boolean = Field(
         True, description="replace the finger's safe limits by the ones derived from the fit"
     )
 

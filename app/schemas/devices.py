@@ -5,10 +5,10 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated
 
-from pydantic import Field, field_validator
+from pydantic import BeforeValidator, Field, Strict, field_validator
 
 from app.db.enums import Finger
-from app.schemas.common import In, Integer, Out, Text
+from app.schemas.common import Boolean, In, Out, Text, as_integer
 
 Serial = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9._-]+$")]
 ConnectionUrl = Annotated[
@@ -19,7 +19,7 @@ ConnectionUrl = Annotated[
         description="serial port (/dev/ttyUSB0), socket://host:port, or emulator://",
     ),
 ]
-Baudrate = Annotated[Integer, Field(ge=1200, le=4_000_000)]
+Baudrate = Annotated[int, Strict(), Field(ge=1200, le=4_000_000), BeforeValidator(as_integer)]
 
 
 def _distinct_fingers(v: list[Finger] | None) -> list[Finger] | None:
@@ -45,7 +45,7 @@ class DeviceUpdate(In):
     connection_url: ConnectionUrl | None = None
     baudrate: Baudrate | None = None
     notes: Text | None = None
-    is_active: bool | None = None
+    is_active: Boolean | None = None
 
     _fingers = field_validator("fingers_fitted")(_distinct_fingers)
 

@@ -8,7 +8,7 @@ from typing import Annotated
 from pydantic import Field, field_validator
 
 from app.db.enums import Role
-from app.schemas.common import Email, In, Name, Out
+from app.schemas.common import Boolean, Email, In, Name, Out
 
 Password = Annotated[str, Field(min_length=10, max_length=200)]
 
@@ -28,7 +28,7 @@ class UserCreate(In):
 class UserUpdate(In):
     full_name: Name | None = None
     role: Role | None = None
-    is_active: bool | None = None
+    is_active: Boolean | None = None
     password: Password | None = Field(None, description="reset the password")
 
 

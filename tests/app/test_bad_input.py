@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Iterator
+from contextlib import suppress
 from typing import Any
 
 import httpx
@@ -17,8 +18,9 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 from app.db.enums import SessionState
-from app.db.models import EmgCalibration
+from app.db.models import EmgCalibration, TherapySession
 from app.main import create_app
+from app.sessions.devices import warm_emulator
 from tests.app.conftest import World, settings_for
 from tests.app.factories import LIMITS_BODY, calibration_readings, ramp_protocol
 from tests.app.live_helpers import end_live_session, live_session
@@ -76,9 +78,19 @@ def base(world: World) -> str:
 @pytest.fixture(scope="module")
 def served(world: World, database_url: str) -> Iterator[ServerThread]:
     """A second service on the same database, served by uvicorn on a loopback port (the
-    world's app runs under the TestClient; its lifespan is not started twice)."""
-    with ServerThread(create_app(settings_for(database_url))) as server:
+    world's app runs under the TestClient; its lifespan is not started twice). As in
+    test_stream_revocation.py: the emulator's code is loaded and the stream route's
+    dependants built before any session runs (both hold the interpreter for a few hundred
+    ms, which the host stall guard, at its longest threshold here, would take for a stall)."""
+    warm_emulator()
+    app = create_app(settings_for(database_url, warm_emulator=False, control_stall_s=0.2))
+    with ServerThread(app) as server:
         server.token = world.tokens["therapist"]  # type: ignore[attr-defined]
+        with connect(server.ws_url(world.patient_id, 2**31 - 1), open_timeout=10.0) as probe:
+            probe.send(json.dumps({"token": server.token}))
+            with suppress(ConnectionClosed):
+                while True:
+                    probe.recv(timeout=10.0)
         yield server
 
 
@@ -332,6 +344,22 @@ def test_a_nul_in_a_query_or_path_parameter_is_422_naming_it(world, base):
         assert field in fields(problem(r, 422)), url
 
 
+def test_an_unknown_query_parameter_is_422_naming_it(world, base):
+    a = world.headers("admin")
+    for url, params in [
+        ("/api/v1/patients", {"ofset": "10"}),
+        ("/api/v1/audit-events", {"patient": "1", "limit": "5"}),
+        ("/api/v1/linkage/index", {"pose": "extension", "proximal": "50"}),
+        (f"{base}/sessions", {"status": "running"}),
+    ]:
+        r = world.client.get(url, params=params, headers=a)
+        doc = problem(r, 422)
+        unknown = [e["field"] for e in doc["errors"] if e["type"] == "extra_forbidden"]
+        assert len(unknown) == 1 and unknown[0].startswith("query."), (url, doc)
+    r = world.client.get("/api/v1/patients", params={"q": "P", "limit": 5, "offset": 0}, headers=a)
+    assert r.status_code == 200, r.text
+
+
 def test_lone_surrogates_are_422_not_a_database_error(world, base):
     r = raw(
         world,
@@ -453,7 +481,7 @@ def test_a_boolean_or_a_string_is_not_a_number(world, base):
         assert field in fields(problem(r, 422))
     for protocol, field in [
         ({**ramp_protocol(), "repetitions": True}, "body.protocol.repetitions"),
-        ({**ramp_protocol(), "repetitions": 5.0}, "body.protocol.repetitions"),
+        ({**ramp_protocol(), "repetitions": 5.5}, "body.protocol.repetitions"),
         ({**ramp_protocol(), "sets": "2"}, "body.protocol.sets"),
         ({**MIRRORED, "gain": True}, "body.protocol.gain"),
         ({**MIRRORED, "emg_calibration_id": True}, "body.protocol.emg_calibration_id"),
@@ -470,6 +498,83 @@ def test_a_boolean_or_a_string_is_not_a_number(world, base):
     assert fields(problem(r, 422)) == ["body.channel_count"]
     r = world.client.put(f"{base}/account", headers=world.headers("admin"), json={"user_id": True})
     assert fields(problem(r, 422)) == ["body.user_id"]
+
+
+def test_booleans_and_timestamps_are_strict_too(world, base):
+    a, t = world.headers("admin"), world.headers("therapist")
+    r = world.client.patch(
+        f"/api/v1/users/{world.users['other_therapist'].id}", headers=a, json={"is_active": 0}
+    )
+    assert fields(problem(r, 422)) == ["body.is_active"]
+    r = world.client.patch("/api/v1/devices/1", headers=a, json={"is_active": "yes"})
+    assert "body.is_active" in fields(problem(r, 422))
+    meas = {"finger": "index", "proximal_mm": 50.0, "middle_mm": 30.0}
+    for bad in (0, 1700000000, 1.5, True):
+        r = world.client.post(
+            f"{base}/finger-measurements", headers=t, json={**meas, "measured_at": bad}
+        )
+        assert fields(problem(r, 422)) == ["body.measured_at"], bad
+    r = world.client.post(
+        f"{base}/finger-measurements",
+        headers=t,
+        json={**meas, "measured_at": "2026-01-02T03:04:05+01:00"},
+    )
+    assert r.status_code == 201 and r.json()["measured_at"].startswith("2026-01-02T02:04:05")
+
+
+def test_an_integral_float_is_an_integer(world, base):
+    """JSON Schema's integer includes 5.0; a fraction or a boolean is not one."""
+    t = world.headers("therapist")
+    r = world.client.post(
+        f"{base}/prescriptions/validate",
+        headers=t,
+        json={"protocol": {**ramp_protocol(), "repetitions": 5.0, "sets": 2.0}},
+    )
+    assert r.status_code == 200, r.text
+    r = world.client.post(
+        f"{base}/emg-calibrations",
+        headers=t,
+        json={"channel_count": 4.0, "data": {}, "quality_score": 0.9},
+    )
+    assert r.status_code == 201 and r.json()["channel_count"] == 4
+
+
+def test_every_request_model_is_strict_about_numbers_and_booleans():
+    """A guard for models added later: no int, float or bool field of any request model
+    (app.schemas.common.In, the protocol documents) is lax."""
+    import app.schemas.calibration_runs
+    import app.schemas.devices
+    import app.schemas.live  # noqa: F401
+    import app.schemas.patients
+    import app.schemas.protocols
+    import app.schemas.sessions  # noqa: F401
+    import app.schemas.users  # noqa: F401
+    from app.protocols.params import _Doc
+    from app.schemas.common import In
+
+    models, stack = set(), [In, _Doc]
+    while stack:
+        for sub in stack.pop().__subclasses__():
+            models.add(sub)
+            stack.append(sub)
+    assert len(models) > 30
+    for model in models:
+        nodes = [model.__pydantic_core_schema__]
+        while nodes:
+            node = nodes.pop()
+            if isinstance(node, dict):
+                if node.get("type") in ("int", "float", "bool"):
+                    assert node.get("strict"), (model.__name__, node)
+                nodes.extend(node.values())
+            elif isinstance(node, list):
+                nodes.extend(node)
+
+
+def test_a_405_lists_every_method_of_the_path(world, base):
+    r = world.client.request("OPTIONS", "/api/v1/users", headers=world.headers("admin"))
+    assert problem(r, 405) and r.headers["allow"] == "GET, POST"
+    r = world.client.put(f"{base}/prescriptions/validate", headers=world.headers("admin"), json={})
+    assert problem(r, 405) and r.headers["allow"] == "POST"
 
 
 def test_an_integer_is_a_number_where_a_float_is_expected(world, base):
@@ -689,7 +794,10 @@ def test_malformed_messages_on_a_live_stream_are_ignored_or_refused(served, matr
                 ws.send(junk)
             ws.send(json.dumps({"type": "estop"}))
             msgs = _recv_until_closed(ws)  # the e-stop ends the session, and the stream
-        assert {"type": "estop_result", "device_acknowledged": True, "error": None} in msgs
+        with w.db() as db:
+            ended = db.get(TherapySession, sid)
+            why = (ended.state, ended.abort_reason)
+        assert {"type": "estop_result", "device_acknowledged": True, "error": None} in msgs, why
         with connect(served.ws_url(w.patient_id, sid2), open_timeout=10.0) as ws:
             ws.send(json.dumps({"token": token}))
             assert json.loads(ws.recv(timeout=10.0))["type"] == "hello"

@@ -26,12 +26,12 @@ from app.api.routes import (
     users,
 )
 
-PROTECTED = problem_responses(401, 403, 404, 409, 413, 422, 503)
+PROTECTED = problem_responses(400, 401, 403, 404, 409, 413, 422, 503)
 
 # Every route first refuses NUL, invalid Unicode and NaN / Infinity (app/api/request_check.py).
 api_router = APIRouter(prefix="/api/v1", dependencies=[Depends(check_request)])
 api_router.include_router(health.router)
-api_router.include_router(auth.router, responses=problem_responses(401, 413, 422, 503))
+api_router.include_router(auth.router, responses=problem_responses(400, 401, 413, 422, 503))
 for module in (
     users,
     devices,

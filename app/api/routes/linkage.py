@@ -203,7 +203,7 @@ def linkage_points(
         return _out(finger, geom, state, float(l_lm), pose)
     if stroke_mm is None or q_B_deg is None:
         missing = "stroke_mm" if stroke_mm is None else "q_B_deg"
-        raise _bad_query(missing, "readings need stroke_mm and q_B_deg", "missing")
+        raise _bad_query(missing, "readings need stroke_mm and q_B_deg", "pose.readings")
     try:
         state = forward_analytical(geom, stroke_mm, math.radians(q_B_deg))
     except KinematicsError as exc:

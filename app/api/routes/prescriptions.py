@@ -27,6 +27,8 @@ from app.schemas.protocols import (
 
 router = APIRouter(prefix="/patients/{patient_id}/prescriptions", tags=["prescriptions"])
 PrescriptionId = Annotated[int, Path(ge=1, le=DB_ID_MAX)]
+# The routes of one prescription match digits only ("{prescription_id:int}"): PATCH or GET
+# /prescriptions/validate is then a 405 (only POST is served there), not a 422 on the id.
 
 
 @router.get("", response_model=Page[PrescriptionOut])
@@ -81,7 +83,11 @@ def create_prescription(
             protocol = protocol_adapter.validate_python(tpl.params)
     if protocol is None:
         raise invalid(
-            [field_error(("body", "protocol"), "give a protocol or a template_id", "missing")]
+            [
+                field_error(
+                    ("body", "protocol"), "give a protocol or a template_id", "protocol.missing"
+                )
+            ]
         )
     errors = check_for_patient(db, patient.id, protocol)
     if errors:
@@ -104,7 +110,7 @@ def create_prescription(
     return PrescriptionOut.model_validate(rx)
 
 
-@router.get("/{prescription_id}", response_model=PrescriptionOut)
+@router.get("/{prescription_id:int}", response_model=PrescriptionOut)
 def get_prescription(
     prescription_id: PrescriptionId, patient: ReadablePatient, caller: CurrentCaller, db: Db
 ) -> PrescriptionOut:
@@ -114,7 +120,7 @@ def get_prescription(
     return PrescriptionOut.model_validate(rx)
 
 
-@router.patch("/{prescription_id}", response_model=PrescriptionOut)
+@router.patch("/{prescription_id:int}", response_model=PrescriptionOut)
 def update_prescription(
     prescription_id: PrescriptionId,
     body: PrescriptionUpdate,
