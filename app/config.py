@@ -61,7 +61,7 @@ class Settings(BaseSettings):
         default=5.0, gt=0.0, description="longest wait for a turn; then 503 with Retry-After, s"
     )
     control_stall_s: float = Field(
-        default=0.15, gt=0.0, le=0.2,
+        default=0.2, gt=0.0, le=0.22,
         description="a session runner (or other motor path) without progress this long has "
         "the board emergency-stopped (docs/safety.md 'Host stall guard'), s",
     )  # fmt: skip

@@ -12,13 +12,14 @@ a stall of what *controls* them or of what lets a person stop them:
   on every wake-up of its thread (at least every 50 ms, telemetry or not).
 
 A :class:`ControlGuard` is the probe the driver asks at every heartbeat check
-(``Device.guard``, 25 ms): a runner stamp older than ``stall_s`` (0.15 s) or a loop stamp
-older than ``loop_stall_s`` (0.2 s: under load the loop's wake-ups wait longer for the
-interpreter lock) is a stall, and the driver then withholds heartbeats and emergency-stops
-the board at once. Stall to PWM 0 is therefore at most the threshold + 25 ms + one control
-period, plus the link's latency; a process frozen as a
-whole (the heartbeat thread too) is stopped by the board's watchdog 0.25 s after its last
-heartbeat (at most 50 ms before the freeze). ``docs/safety.md``, "Host stall guard".
+(``Device.guard``, 25 ms): a runner stamp older than ``stall_s`` or a loop stamp older
+than ``loop_stall_s`` (both 0.2 s: above a collector pause or a wake-up that waited for
+the interpreter lock under load, below what keeps stall to PWM 0 under 0.3 s) is a stall,
+and the driver then withholds heartbeats and emergency-stops the board at once. Stall to
+PWM 0 is therefore at most the threshold + 25 ms + one control period, plus the link's
+latency; a process frozen as a whole (the heartbeat thread too) is stopped by the board's
+watchdog 0.25 s after its last heartbeat (at most 50 ms before the freeze).
+``docs/safety.md``, "Host stall guard".
 
 Wall time (``time.monotonic``), seconds.
 """
@@ -34,8 +35,9 @@ log = logging.getLogger(__name__)
 
 LOOP_STAMP_S = 0.02  # the loop monitor's period
 LOOP_LAG_LOG_S = 0.05  # a wake-up later than this is logged as a blocked loop
-DEFAULT_STALL_S = 0.15  # a motor path without progress for this long is stalled
-DEFAULT_LOOP_STALL_S = 0.2  # the event loop likewise (it lags more under load: GIL waits)
+LOG_EVERY_S = 1.0  # at most one such log line per second
+DEFAULT_STALL_S = 0.2  # a motor path without progress for this long is stalled
+DEFAULT_LOOP_STALL_S = 0.2  # the event loop likewise
 
 
 class LoopMonitor:
@@ -47,6 +49,7 @@ class LoopMonitor:
         self.stamp = time.monotonic()
         self.max_lag_s = 0.0
         self.late_wakeups = 0  # wake-ups later than lag_log_s
+        self._logged_at = -LOG_EVERY_S
         self._task: asyncio.Task[None] | None = None
 
     def start(self) -> None:
@@ -79,7 +82,10 @@ class LoopMonitor:
                 self.max_lag_s = lag
             if lag > self.lag_log_s:
                 self.late_wakeups += 1
-                log.warning("event loop blocked: the monitor woke %.0f ms late", lag * 1e3)
+                if now - self._logged_at >= LOG_EVERY_S:  # a busy loop must not flood the log
+                    self._logged_at = now
+                    log.warning("event loop blocked: the monitor woke %.0f ms late (%d late "
+                                "wake-ups so far)", lag * 1e3, self.late_wakeups)  # fmt: skip
 
 
 class ControlGuard:

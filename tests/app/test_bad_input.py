@@ -83,7 +83,7 @@ def served(world: World, database_url: str) -> Iterator[ServerThread]:
     dependants built before any session runs (both hold the interpreter for a few hundred
     ms, which the host stall guard, at its longest threshold here, would take for a stall)."""
     warm_emulator()
-    app = create_app(settings_for(database_url, warm_emulator=False, control_stall_s=0.2))
+    app = create_app(settings_for(database_url, warm_emulator=False))
     with ServerThread(app) as server:
         server.token = world.tokens["therapist"]  # type: ignore[attr-defined]
         with connect(server.ws_url(world.patient_id, 2**31 - 1), open_timeout=10.0) as probe:

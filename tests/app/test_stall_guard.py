@@ -3,9 +3,10 @@
 The board's watchdog sees only the driver's heartbeat thread, which keeps running while the
 event loop or a session runner is stuck. The host stall guard (``app/sessions/liveness.py``,
 ``Device.guard``) makes the driver e-stop the board when either has made no progress for
-``control_stall_s`` (0.15 s): stall to PWM 0 within 300 ms (``docs/safety.md``, "Host stall
-guard"). Measured here from the stall's first instant to the first telemetry frame that
-shows the finger at PWM 0 with a latched fault, on a real-time emulated board.
+``control_stall_s`` / ``loop_stall_s`` (0.2 s): stall to PWM 0 within 300 ms
+(``docs/safety.md``, "Host stall guard"). Measured here from the stall's first instant to
+the first telemetry frame that shows the finger at PWM 0 with a latched fault, on a
+real-time emulated board.
 """
 
 from __future__ import annotations

@@ -106,7 +106,7 @@ def _service(database_url: str, **settings: object) -> Iterator[Service]:
     # with other test runs, and they test access, not the guard (test_stall_guard.py does).
     warm_emulator()
     app = create_app(
-        settings_for(database_url, warm_emulator=False, control_stall_s=0.2, **settings)
+        settings_for(database_url, warm_emulator=False, **settings)
     )
     with ServerThread(app) as srv:
         with app.state.session_factory() as db:

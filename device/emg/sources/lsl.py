@@ -89,6 +89,9 @@ class LslSource(EmgSource):
         )
         try:
             self._inlet.open_stream(timeout=self.resolve_timeout_s)
+            # The clock-sync post-processing needs a first offset estimate: without it the
+            # first pull_chunk waits for one (0.64 s here), on the reader's control path.
+            self._inlet.time_correction(timeout=self.resolve_timeout_s)
         except Exception as exc:  # noqa: BLE001 - pylsl TimeoutError / LostError
             raise StreamLostError(f"LSL stream {info.name()!r} did not open: {exc}") from exc
         self._offset = self._clock() - pylsl.local_clock()
