@@ -51,7 +51,7 @@ class Settings(BaseSettings):
         "(a pool of their own, outside the requests')",
     )  # fmt: skip
     max_inflight_requests: int = Field(
-        default=8, ge=1,
+        default=4, ge=1,
         description="HTTP requests served at once; more wait their turn (admission control)",
     )  # fmt: skip
     max_queued_requests: int = Field(
