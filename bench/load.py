@@ -23,7 +23,8 @@ Figures (the last line, JSON; the top-level figures are the worst over both back
 backend's own under ``sqlite`` / ``postgresql``):
 
 * ``throughput_ratio_200_vs_20``: answered requests/s at 200 clients over that at 20
-  (median over the repeats of a window); target >= 0.9.
+  (median over the repeats of a window; repeats alternate the order of the concurrencies,
+  so the drift of a run's work per request weighs on all alike); target >= 0.9.
 * ``timeouts_500_clients``: requests sent in the 500-client windows without any answer:
   none within 10 s, or the connection failed before one (a fast 503 is an answer); the
   connection is then closed and a new one opened. Target 0.
@@ -824,7 +825,11 @@ def run_backend(name: str, database_url: str, folder: str, plan: dict[str, Any])
             dropped = 0
             try:
                 for rep in range(plan["repeats"]):
-                    for n in CONCURRENCY:
+                    # Every other repeat in reverse (20..500, then 500..20): the service's
+                    # work per request drifts during a run (each e-stop adds an aborted
+                    # session, with its summary, to the listed patient's page of 20), so a
+                    # fixed order would compare 20 clients early with 200 clients later.
+                    for n in CONCURRENCY if rep % 2 == 0 else CONCURRENCY[::-1]:
                         if viewer.ended:  # the live session ended: a new one for the rest
                             dropped += viewer.dropped
                             await viewer.close()
