@@ -98,8 +98,7 @@ def authenticate(request: Request, db: Session, credentials: Credentials) -> Cal
         raise unauthenticated("the token is invalid, expired or revoked")
     user = token.user
     principal = request.app.state.principals.remember(
-        credentials.credentials,
-        Principal(token.id, user.id, user.role, user.full_name, token.expires_at),
+        credentials.credentials, Principal.of(token)
     )
     client = request.client.host if request.client else None
     return Caller(user=user, client=client, token_id=token.id, principal=principal)

@@ -33,6 +33,7 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.security import HTTPAuthorizationCredentials
 from sqlalchemy.exc import SQLAlchemyError
+from sqlalchemy.orm import Session
 
 from app.api.deps import unauthenticated
 from app.api.problems import not_found
@@ -58,10 +59,7 @@ _background: set[asyncio.Task[Any]] = set()  # records still being written after
 def _principal_from_db(app: FastAPI, token: str) -> Principal | None:
     with app.state.record_factory() as db:
         row = find_token(db, token)
-        if row is None:
-            return None
-        user = row.user
-        return Principal(row.id, user.id, user.role, user.full_name, row.expires_at)
+        return None if row is None else Principal.of(row)
 
 
 async def principal_for(app: FastAPI, token: str) -> Principal:
@@ -85,17 +83,22 @@ async def principal_of(
     return await principal_for(request.app, credentials.credentials)
 
 
-def _sees_patient_in_db(app: FastAPI, principal: Principal, patient_id: int) -> bool:
+def sees_patient_in_db(db: Session, principal: Principal, patient_id: int) -> bool:
+    """Whether ``principal``'s user may see patient ``patient_id``, asked of ``db``."""
+    user = db.get(User, principal.user_id)
+    return user is not None and can_see_patient(db, user, patient_id)
+
+
+def _sees_patient(app: FastAPI, principal: Principal, patient_id: int) -> bool:
     with app.state.record_factory() as db:
-        user = db.get(User, principal.user_id)
-        return user is not None and can_see_patient(db, user, patient_id)
+        return sees_patient_in_db(db, principal, patient_id)
 
 
 async def require_patient_access(request: Request, principal: Principal, patient_id: int) -> None:
     """404 unless ``principal`` may see patient ``patient_id`` (module doc, step 2)."""
     if principal.role is Role.ADMIN or patient_id in principal.patients:
         return
-    if not await asyncio.to_thread(_sees_patient_in_db, request.app, principal, patient_id):
+    if not await asyncio.to_thread(_sees_patient, request.app, principal, patient_id):
         raise not_found("patient", patient_id)
     principal.patients.add(patient_id)
 

@@ -32,6 +32,7 @@ from app.auth.revocation import (
 )
 from app.auth.tokens import digest
 from app.db.enums import Role
+from app.db.models import AuthToken
 
 CAPACITY = 10_000
 
@@ -46,6 +47,12 @@ class Principal:
     full_name: str
     expires_at: datetime  # aware, UTC
     patients: set[int] = field(default_factory=set)  # patient records seen readable
+
+    @classmethod
+    def of(cls, token: AuthToken) -> Principal:
+        """The principal of a live token row (its user loaded with it)."""
+        user = token.user
+        return cls(token.id, user.id, user.role, user.full_name, token.expires_at)
 
     @property
     def who(self) -> str:

@@ -31,7 +31,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import threading
-import time
 from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass, replace
@@ -86,7 +85,6 @@ from device.interface import (
 
 ACK_TIMEOUT_S = 3.0
 REQUEST_TIMEOUT_S = 10.0
-ESTOP_ACK_WAIT_S = 1.0
 SETTLE_S = 0.2  # telemetry after configuring, to see whether a finger tripped at once
 ENTRY_SPEED_MM_S = 10.0
 ENTRY_STEP_S = 0.05
@@ -511,7 +509,7 @@ class SessionManager:
         runner.start()
 
     def _ended(self, runner: SessionRunner) -> None:
-        """The runner's thread has ended (it showed the viewers the fingers at rest): write
+        """The runner's thread has ended (the fingers at rest in its last frames): write
         what is queued, then end the viewers' streams and free the device."""
         runner.recorder.close()
         runner.broadcaster.close()
@@ -549,13 +547,7 @@ class SessionManager:
         except FutureTimeout as err:
             raise unavailable(f"session {session_id} did not answer in time") from err
 
-    def estop(self, session_id: int, actor_user_id: int, who: str) -> tuple[bool, str | None]:
-        """Emergency stop: the device is told at once; returns (acknowledged, error)."""
-        runner = self._live(session_id)
-        answer, _committed = runner.estop(actor_user_id, who)
-        return wait_ack(answer)
-
-    def estop_device_now(self, device_id: int, actor_user_id: int | None, who: str) -> tuple[
+    def estop_device(self, device_id: int, actor_user_id: int | None, who: str) -> tuple[
         bool, Future[None] | None, str | None, int | None
     ]:  # fmt: skip
         """Emergency stop of a device, whatever it is doing, without waiting: (connected,
@@ -574,16 +566,6 @@ class SessionManager:
             return True, conn.device.estop(), None, None
         except DeviceError as err:
             return True, None, str(err), None
-
-    def estop_device(self, device_id: int, actor_user_id: int, who: str) -> tuple[
-        bool, bool, str | None, int | None
-    ]:  # fmt: skip
-        """:meth:`estop_device_now`, waiting for the answer: (connected, acknowledged,
-        error, the session it aborted)."""
-        connected, answer, error, sid = self.estop_device_now(device_id, actor_user_id, who)
-        if answer is None:
-            return connected, False, error, sid
-        return (connected, *wait_ack(answer), sid)
 
     def shutdown(self) -> None:
         """Abort every live session (fingers IDLE), then disconnect the devices."""
@@ -646,15 +628,3 @@ def enter_range(dev: DeviceApi, channel: int, config: FingerConfig) -> None:
                 break
         dev.set_mode(channel, Mode.IDLE).result(ACK_TIMEOUT_S)
     dev.configure(channel, config).result(ACK_TIMEOUT_S)
-
-
-def wait_ack(answer: Future[None], timeout_s: float = ESTOP_ACK_WAIT_S) -> tuple[bool, str | None]:
-    """Whether the device acknowledged within ``timeout_s`` (and the error if it failed)."""
-    t0 = time.monotonic()
-    try:
-        answer.result(timeout_s)
-    except FutureTimeout:
-        return False, f"no acknowledgement within {time.monotonic() - t0:.2f} s"
-    except DeviceError as err:
-        return False, str(err)
-    return True, None

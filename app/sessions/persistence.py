@@ -106,7 +106,6 @@ class SessionRecorder:
         announce: Callable[[str], None],
         summarize: Summarize,
         writer: ChunkWriter,
-        on_terminal: Callable[[], None] = lambda: None,
     ) -> None:
         self.session_factory = session_factory
         self.writer = writer
@@ -114,7 +113,6 @@ class SessionRecorder:
         self.fingers = fingers
         self.announce = announce
         self.summarize = summarize
-        self.on_terminal = on_terminal
         self.seq = 0
         self.chunks_written = 0
         self.bytes_written = 0
@@ -248,8 +246,6 @@ class SessionRecorder:
             db.commit()
             state = s.state
             self.announce(event_message(ev, state))
-        if state in TERMINAL:
-            self.on_terminal()
         return state
 
 

@@ -5,11 +5,10 @@ from __future__ import annotations
 import asyncio
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Path, Request
-from fastapi.security import HTTPAuthorizationCredentials
+from fastapi import APIRouter, Path, Request
 from pydantic import BaseModel, Field
 
-from app.api.deps import bearer
+from app.api.deps import Credentials
 from app.api.estop import await_ack, principal_of, record_estop
 from app.api.problems import forbidden, not_found
 from app.db.models import Device
@@ -39,7 +38,7 @@ def _device_exists(request: Request, device_id: int) -> bool:
 async def estop_device(
     device_id: DeviceId,
     request: Request,
-    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
+    credentials: Credentials,
 ) -> DeviceEstopOut:
     """Every finger of the device to its safe state at once (latched until the next start
     or calibration clears it); a session on it is aborted, a calibration on it ended. Staff
@@ -49,7 +48,7 @@ async def estop_device(
     principal = await principal_of(request, credentials)
     if not principal.is_staff:
         raise forbidden("therapists and administrators only")
-    connected, answer, error, sid = request.app.state.sessions.estop_device_now(
+    connected, answer, error, sid = request.app.state.sessions.estop_device(
         device_id, principal.user_id, principal.who
     )
     if not connected and not await asyncio.to_thread(_device_exists, request, device_id):

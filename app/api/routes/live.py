@@ -16,9 +16,8 @@ import json
 from datetime import datetime
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, Path, Request, WebSocket, WebSocketDisconnect
+from fastapi import APIRouter, Path, Request, WebSocket, WebSocketDisconnect
 from fastapi.concurrency import run_in_threadpool
-from fastapi.security import HTTPAuthorizationCredentials
 from sqlalchemy import select
 
 from app.api.deps import (
@@ -28,7 +27,6 @@ from app.api.deps import (
     PatientIdPath,
     ReadablePatient,
     authenticate,
-    bearer,
     find_readable_patient,
     owned,
 )
@@ -38,6 +36,7 @@ from app.api.estop import (
     principal_of,
     record_estop,
     require_patient_access,
+    sees_patient_in_db,
 )
 from app.api.problems import conflict, forbidden, not_found
 from app.auth import audit
@@ -46,7 +45,7 @@ from app.auth.principals import Principal
 from app.auth.stream_guard import StreamGuard
 from app.auth.tokens import find_token
 from app.db.enums import AuditAction, SessionState
-from app.db.models import Patient, Prescription, SessionEvent, TherapySession, User
+from app.db.models import Patient, Prescription, SessionEvent, TherapySession
 from app.metrics.outcomes import summarize
 from app.schemas.common import DB_ID_MAX
 from app.schemas.live import EstopOut, LiveOut, SessionStart, SessionStop, ViewerOut
@@ -64,7 +63,6 @@ HELLO_EVENTS = 20
 WS_POLICY_VIOLATION = 1008
 WS_MESSAGE_TOO_BIG = 1009
 MAX_WS_MESSAGE_BYTES = 4096  # a viewer sends only {"token": ...} and {"type": "estop"}
-StreamPatientId = Annotated[int, Path(ge=1, le=DB_ID_MAX)]
 
 
 def manager_of(request: Request | WebSocket) -> SessionManager:
@@ -162,9 +160,8 @@ def _not_live(request: Request, principal: Principal, patient_id: int, session_i
     """Why session ``session_id`` of ``patient_id`` cannot be e-stopped here (always
     raises): 404 if the caller may not see it or it does not exist, else 409."""
     with request.app.state.record_factory() as db:
-        user = db.get(User, principal.user_id)
         s = db.get(TherapySession, session_id)
-        if user is None or not can_see_patient(db, user, patient_id) or (
+        if not sees_patient_in_db(db, principal, patient_id) or (
             s is None or s.patient_id != patient_id
         ):
             raise not_found("session", session_id)
@@ -173,10 +170,7 @@ def _not_live(request: Request, principal: Principal, patient_id: int, session_i
 
 @router.post("/{session_id}/estop", response_model=EstopOut)
 async def estop_session(
-    session_id: SessionId,
-    patient_id: Annotated[int, Path(ge=1, le=DB_ID_MAX)],
-    request: Request,
-    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
+    session_id: SessionId, patient_id: PatientIdPath, request: Request, credentials: Credentials
 ) -> EstopOut:
     """Emergency stop: the device stops at once (every finger to its safe state, latched);
     the session is aborted with the reason. Any viewer who may see the session may do it.
@@ -299,7 +293,7 @@ def _state_of(ws: WebSocket, session_id: int) -> SessionState | None:
 
 
 @router.websocket("/{session_id}/stream")
-async def stream(ws: WebSocket, patient_id: StreamPatientId, session_id: SessionId) -> None:
+async def stream(ws: WebSocket, patient_id: PatientIdPath, session_id: SessionId) -> None:
     """Live telemetry and events. Send ``{"token": "..."}`` first (browsers cannot set
     headers on WebSockets); then the server sends ``hello`` (the session and its recent
     events) and streams ``telemetry``, ``event`` and ``dropped`` messages until the session
